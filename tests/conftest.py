@@ -1,0 +1,25 @@
+"""Shared test fixtures.
+
+``HANDEYE_TEST_SEED_OFFSET`` shifts every seed drawn through :func:`seeded` (and the ``rng``
+fixture), so CI can check that no test is tuned to its seeds: a law must hold for any draw.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+SEED_OFFSET = int(os.environ.get("HANDEYE_TEST_SEED_OFFSET", "0"))
+
+
+def seeded(seed: int) -> np.random.Generator:
+    """A generator for ``seed`` shifted by the run's seed offset."""
+    return np.random.default_rng(seed + SEED_OFFSET)
+
+
+@pytest.fixture
+def rng(request) -> np.random.Generator:
+    """A generator seeded from the test's name and the run's seed offset."""
+    return np.random.default_rng([SEED_OFFSET, sum(map(ord, request.node.name))])
