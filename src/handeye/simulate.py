@@ -184,3 +184,250 @@ def streams(
     noisy = add_noise(rng, Stations(G, C, st.X, st.Z, st.setup), robot_rot=robot_rot, robot_trans=robot_trans,
                       sensor_rot=sensor_rot, sensor_trans=sensor_trans)
     return Streams(tr, noisy.base_T_gripper, ts, noisy.cam_T_target, st.X, st.Z, st.setup, offset)
+
+
+# ----------------------------------------------------------------------------- a realistic robot
+#
+# A robot's reported pose is its controller's forward kinematics with the *nominal* kinematic
+# parameters; the pose it really reached is the forward kinematics with its *true* parameters
+# (joint zero offsets, link lengths and twists a little off, as on every uncalibrated arm).  The
+# difference depends on the joint configuration, so no constant X or Z can absorb it: this is the
+# pose-dependent robot error that dominates real cobot recordings (1-5 mm).
+
+
+@dataclass
+class Arm:
+    """A serial arm of revolute joints in standard Denavit-Hartenberg parameters (metres, radians).
+
+    Joint i contributes ``Rot_z(q_i + offset_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i)``
+    (Denavit & Hartenberg 1955; Spong, Hutchinson & Vidyasagar, *Robot Modeling and Control*,
+    eq. (3.10)); :meth:`fk` returns ``base_T_flange`` (the gripper frame here).
+    """
+
+    a: np.ndarray
+    d: np.ndarray
+    alpha: np.ndarray
+    offset: np.ndarray
+
+    @classmethod
+    def ur10e(cls) -> "Arm":
+        """Nominal DH parameters of a Universal Robots UR10e (reach 1.3 m), as published by UR."""
+        return cls(a=np.array([0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0]),
+                   d=np.array([0.1807, 0.0, 0.0, 0.17415, 0.11985, 0.11655]),
+                   alpha=np.array([np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0]),
+                   offset=np.zeros(6))
+
+    def perturbed(self, rng: np.random.Generator, *, joint_offset_deg: float = 0.05, length_mm: float = 0.7,
+                  twist_deg: float = 0.03) -> "Arm":
+        """The arm with Gaussian errors on every joint offset, link length (a and d) and twist."""
+        k = len(self.a)
+        return Arm(a=self.a + rng.normal(scale=length_mm / 1000.0, size=k),
+                   d=self.d + rng.normal(scale=length_mm / 1000.0, size=k),
+                   alpha=self.alpha + rng.normal(scale=np.radians(twist_deg), size=k),
+                   offset=self.offset + rng.normal(scale=np.radians(joint_offset_deg), size=k))
+
+    def _links(self, q: np.ndarray) -> np.ndarray:
+        """Per-joint transforms ``(..., 6, 4, 4)`` for joint angles ``q`` ``(..., 6)``."""
+        th = np.asarray(q, float) + self.offset
+        ct, st = np.cos(th), np.sin(th)
+        ca, sa = np.broadcast_to(np.cos(self.alpha), th.shape), np.broadcast_to(np.sin(self.alpha), th.shape)
+        a, d = np.broadcast_to(self.a, th.shape), np.broadcast_to(self.d, th.shape)
+        T = np.zeros(th.shape + (4, 4))
+        T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = ct, -st * ca, st * sa, a * ct
+        T[..., 1, 0], T[..., 1, 1], T[..., 1, 2], T[..., 1, 3] = st, ct * ca, -ct * sa, a * st
+        T[..., 2, 1], T[..., 2, 2], T[..., 2, 3] = sa, ca, d
+        T[..., 3, 3] = 1.0
+        return T
+
+    def frames(self, q: np.ndarray) -> np.ndarray:
+        """``base_T_link_k`` for k = 0..6 ``(..., 7, 4, 4)`` (k = 0: the base itself)."""
+        L = self._links(q)
+        out = np.empty(L.shape[:-3] + (len(self.a) + 1, 4, 4))
+        out[..., 0, :, :] = np.eye(4)
+        for k in range(len(self.a)):            # 6 joints, vectorized over configurations
+            out[..., k + 1, :, :] = out[..., k, :, :] @ L[..., k, :, :]
+        return out
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """``base_T_flange`` ``(..., 4, 4)`` of joint angles ``q`` ``(..., 6)`` (radians)."""
+        return self.frames(q)[..., -1, :, :]
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Geometric Jacobian ``(..., 6, 6)``: ``[omega; v]`` of the flange in the base frame per
+        unit joint rate (Spong et al. eq. (4.63))."""
+        F = self.frames(q)
+        z, o = F[..., :-1, :3, 2], F[..., :-1, :3, 3]
+        p = F[..., -1:, :3, 3]
+        return np.swapaxes(np.concatenate([z, np.cross(z, p - o)], -1), -1, -2)
+
+    def ik(self, rng: np.random.Generator, base_T_flange: np.ndarray, *, starts: int = 12,
+           iterations: int = 80, tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+        """Numerical inverse kinematics by damped least squares (Wampler 1986; Buss 2004 eq. (11))
+        from ``starts`` random configurations per pose, vectorized over poses and starts.
+
+        Returns joint angles ``(N, 6)`` and a mask ``(N,)`` of the poses reached (position within
+        1e-7 m and rotation within 1e-7 rad); unreached rows hold the best attempt.
+        """
+        T = np.asarray(base_T_flange, float)
+        n = len(T)
+        Td = np.repeat(T, starts, axis=0)
+        q = rng.uniform(-np.pi, np.pi, size=(n * starts, 6))
+        lam2 = 1e-4
+        for _ in range(iterations):
+            F = self.fk(q)
+            e = np.concatenate([se3.log_so3(Td[:, :3, :3] @ np.swapaxes(F[:, :3, :3], -1, -2)),
+                                Td[:, :3, 3] - F[:, :3, 3]], -1)
+            if np.max(np.sum(e**2, -1).reshape(n, starts).min(1)) < tol**2:
+                break
+            J = self.jacobian(q)
+            JJt = J @ np.swapaxes(J, -1, -2) + lam2 * np.eye(6)
+            dq = (np.swapaxes(J, -1, -2) @ np.linalg.solve(JJt, e[..., None]))[..., 0]
+            # limit the step so that far-off starts do not jump around
+            step = np.linalg.norm(dq, axis=-1, keepdims=True)
+            q = q + dq * np.minimum(1.0, 0.5 / np.maximum(step, 1e-300))
+        F = self.fk(q)
+        err_r = se3.rotation_angle(Td[:, :3, :3] @ np.swapaxes(F[:, :3, :3], -1, -2)).reshape(n, starts)
+        err_t = np.linalg.norm(Td[:, :3, 3] - F[:, :3, 3], axis=-1).reshape(n, starts)
+        best = np.argmin(err_r + err_t, axis=1)
+        q = np.angle(np.exp(1j * q.reshape(n, starts, 6)[np.arange(n), best]))
+        ok = (err_r[np.arange(n), best] < 1e-7) & (err_t[np.arange(n), best] < 1e-7)
+        return q, ok
+
+
+@dataclass
+class ArmStations(Stations):
+    """Stations recorded by an arm with kinematic error.
+
+    ``base_T_gripper`` is what the robot *reports* (nominal forward kinematics of ``joints``),
+    ``base_T_gripper_true`` where it really was (true forward kinematics); ``cam_T_target`` is
+    exact for the true poses (times ``target_scale`` in translation).  ``X`` and ``Z`` are the
+    truth.
+    """
+
+    base_T_gripper_true: np.ndarray = None
+    joints: np.ndarray = None
+    arm: Arm = None
+    arm_true: Arm = None
+    target_scale: float = 1.0
+
+
+def arm_stations(
+    rng: np.random.Generator,
+    n: int,
+    *,
+    setup: str = "eye_in_hand",
+    arm: Arm | None = None,
+    joint_offset_deg: float = 0.05,
+    length_mm: float = 0.7,
+    twist_deg: float = 0.03,
+    arm_true: Arm | None = None,
+    X: np.ndarray | None = None,
+    Z: np.ndarray | None = None,
+    distance=(0.3, 0.6),
+    cone_deg: float = 40.0,
+    target_scale: float = 1.0,
+) -> ArmStations:
+    """``n`` look-at stations recorded by an arm whose reported poses carry kinematic error.
+
+    The camera views are the look-at views of :func:`stations`; the arm (nominal ``arm``, by
+    default a UR10e, and true ``arm_true``, by default ``arm`` with Gaussian joint-offset,
+    link-length and twist errors of the given sigmas) reaches each view exactly, found by
+    inverse kinematics on the *true* arm, and reports the nominal forward kinematics of the same
+    joint angles.  With the default errors the reported gripper poses are off by 0.8-4 mm
+    (5-95 % of stations, median 2 mm) and 0.05-0.2 deg, differently at every pose: after the
+    best X and Z the station residuals are about 2 mm and 0.08 deg rms.  Views the arm cannot reach are redrawn.
+
+    Eye-in-hand: the target lies on the table in front of the robot (``Z = base_T_target``),
+    seen from above.  Eye-to-hand: the camera hangs above the workspace looking down
+    (``X = base_T_cam``) and the gripper presents the target (``Z = gripper_T_target``).
+
+    ``target_scale``: the sensor's translations are ``target_scale`` times the true ones, as when
+    the target's square size is given wrong (a board printed at 98 % gives 1 / 0.98).
+    Zero errors (``joint_offset_deg = length_mm = twist_deg = 0``) give exact stations.
+    """
+    setup = normalize_setup(setup)
+    arm = Arm.ur10e() if arm is None else arm
+    if arm_true is None:
+        arm_true = arm.perturbed(rng, joint_offset_deg=joint_offset_deg, length_mm=length_mm, twist_deg=twist_deg)
+    if setup == "eye_in_hand":
+        if X is None:
+            X = random_transform(rng, (10.0, 50.0), (0.02, 0.12))
+    else:
+        if X is None:
+            # above the workspace, optical axis about 30 deg from straight down
+            down = se3.rot([1.0, 0.0, 0.0], np.pi) @ se3.rot(rng.normal(size=3), np.radians(30.0))
+            X = se3.make(down, [rng.uniform(0.5, 0.8), rng.uniform(-0.3, 0.3), rng.uniform(1.0, 1.2)])
+        if Z is None:
+            Z = random_transform(rng, (0.0, 40.0), (0.0, 0.08))
+            Z[:3, 3] += [0.0, 0.0, 0.05]
+    G_parts, C_parts, q_parts = [], [], []
+    have, attempts = 0, 0
+    while have < n:
+        attempts += 1
+        if attempts > 50:
+            from .errors import HandEyeError
+            raise HandEyeError("arm_stations: the arm cannot reach the requested views; "
+                               "shrink the distance or the cone")
+        m = 2 * (n - have) + 4
+        if setup == "eye_in_hand":
+            # views of a target in an arbitrary frame, then the target placed on the table so that
+            # the views come from above (independent of the target's axis convention)
+            st = stations(rng, m, setup=setup, X=X, Z=np.eye(4), distance=distance, cone_deg=cone_deg)
+            target_T_cam = se3.inv(st.cam_T_target)
+            if Z is None:
+                u = np.mean(target_T_cam[:, :3, 3], 0)
+                u /= np.linalg.norm(u)
+                k = np.cross(u, [0.0, 0.0, 1.0])
+                ang = np.arctan2(np.linalg.norm(k), u[2])
+                R_up = se3.rot(k, ang) if np.linalg.norm(k) > 1e-12 else np.eye(3)
+                R_Z = se3.rot([0.0, 0.0, 1.0], rng.uniform(-np.pi, np.pi)) @ R_up
+                Z = se3.make(R_Z, [rng.uniform(0.5, 0.7), rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.05)])
+            G = Z @ target_T_cam @ se3.inv(X)
+            C = st.cam_T_target
+        else:
+            st = stations(rng, m, setup=setup, X=X, Z=Z, distance=distance, cone_deg=cone_deg)
+            G, C = st.base_T_gripper, st.cam_T_target
+        q, ok = arm_true.ik(rng, G)
+        G_parts.append(G[ok])
+        C_parts.append(C[ok])
+        q_parts.append(q[ok])
+        have += int(ok.sum())
+    q = np.concatenate(q_parts)[:n]
+    C = np.concatenate(C_parts)[:n]
+    G_true = arm_true.fk(q)
+    # the exact sensor pose of the true robot pose (removes the IK's 1e-7 residual)
+    if setup == "eye_in_hand":
+        C = se3.inv(X) @ se3.inv(G_true) @ Z
+    else:
+        C = se3.inv(X) @ G_true @ Z
+    C[:, :3, 3] *= target_scale
+    return ArmStations(base_T_gripper=arm.fk(q), cam_T_target=C, X=X, Z=Z, setup=setup,
+                       base_T_gripper_true=G_true, joints=q, arm=arm, arm_true=arm_true,
+                       target_scale=float(target_scale))
+
+
+def add_pnp_noise(
+    rng: np.random.Generator,
+    st: Stations,
+    *,
+    sensor_rot: float,
+    sensor_trans: float,
+    axis_ratio: float = 3.0,
+    depth_ratio: float = 5.0,
+    robot_rot: float = 0.0,
+    robot_trans: float = 0.0,
+) -> Stations:
+    """PnP-like sensor noise, in the camera frame: tilts (about x, y) with sigma ``sensor_rot``
+    and rotation about the optical axis ``axis_ratio`` times smaller; lateral translation
+    ``sensor_trans`` and depth ``depth_ratio`` times larger (radians, metres).  Optional
+    isotropic robot noise as in :func:`add_noise`.  Other fields of ``st`` are kept.
+    """
+    import dataclasses
+
+    base = add_noise(rng, st, robot_rot=robot_rot, robot_trans=robot_trans)
+    C = np.array(st.cam_T_target, float)
+    shape = C.shape[:-2]
+    e = rng.normal(size=shape + (3,)) * [sensor_rot, sensor_rot, sensor_rot / axis_ratio]
+    C[..., :3, :3] = se3.exp_so3(e) @ C[..., :3, :3]
+    C[..., :3, 3] += rng.normal(size=shape + (3,)) * [sensor_trans, sensor_trans, sensor_trans * depth_ratio]
+    return dataclasses.replace(st, base_T_gripper=base.base_T_gripper, cam_T_target=C)
