@@ -277,7 +277,9 @@ def calibrate(
         Eye-in-hand: ``X = gripper_T_cam``, ``Z = base_T_target``.  Eye-to-hand:
         ``X = base_T_cam``, ``Z = gripper_T_target``.
     method : str
-        AX = XB closed form (see :func:`handeye.solvers.names`), the refinement's start.
+        AX = XB closed form (see :func:`handeye.solvers.names`).  With ``refine=True`` (the
+        default) it is only the starting estimate: the refinement iterates X, Z and the noise
+        model to convergence, so the refined result does not depend on ``method``.
     pairing : {"auto", "all", "consecutive", "reference", "strided"}
         How stations are paired into motions (:mod:`handeye.motions`); the default gives a
         result independent of station order.
@@ -287,10 +289,11 @@ def calibrate(
         Opt-in repair of slightly non-orthonormal input rotations.
     refine : bool
         ``True`` (default): ML refinement and covariance; ``False``: the closed form alone.
-    noise : {"auto", "isotropic"}, handeye.refine.Noise or dict
-        Noise model of the refinement: estimated from the residuals (``"auto"``: isotropic robot
-        noise, sensor noise diagonal in the sensor frame; ``"isotropic"``), or given as sigmas
-        or 6x6 covariances (a ``Noise`` or a dict of its fields).
+    noise : {"auto", "diagonal", "isotropic", "auto5"}, handeye.refine.Noise or dict
+        Noise model of the refinement: estimated from the residuals by REML (``"auto"``:
+        isotropic robot noise; sensor tilts, rotation about the optical axis, lateral and depth
+        translation variances in the sensor frame; see :mod:`handeye.refine`), or given as
+        sigmas or 6x6 covariances (a ``Noise`` or a dict of its fields).
     loss : {"linear", "huber", "cauchy"}
         Robust loss of the refinement.
     robust : bool

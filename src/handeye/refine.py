@@ -23,24 +23,33 @@ over ``X``, ``Z`` (the target pose, a nuisance parameter) and optionally ``s``. 
 Noise models
 ------------
 ``"auto"`` (default when no covariance is given)
-    isotropic robot noise (rotation, translation) plus sensor noise that is isotropic in
-    rotation and, in translation, diagonal in the sensor frame with one lateral (x, y) and one
-    depth (z) variance - the shape of PnP errors: 5 variance components, started isotropic and
-    re-estimated from the residuals by Fisher scoring (the ML equations for variance
-    components), i.e. iterative reweighting.
+    isotropic robot noise (rotation, translation) plus sensor noise diagonal in the sensor frame
+    with the shape of PnP errors: one variance for the two tilts (rotation about x, y), one for
+    the rotation about the optical axis (z), one lateral (x, y) and one depth (z) translation
+    variance - 6 variance components.  Checked on coverage with pose-dependent robot error (an
+    arm with kinematic error, :func:`handeye.simulate.arm_stations`), not only on accuracy.
 ``"diagonal"``
-    the sensor noise diagonal in the sensor frame with all six variances free (8 components;
-    more freedom, a little less efficient on 20 stations).
+    the sensor noise diagonal in the sensor frame with all six variances free (8 components).
 ``"isotropic"``
     the sensor's rotation and translation variances each tied (4 components).
+``"auto5"``
+    the former default: as ``"auto"`` but one sensor rotation variance (5 components).
 given sigmas or covariances
     ``robot_cov``/``sensor_cov`` (6x6 or per station (N, 6, 6), ordered ``[rotation (rad),
     translation (m)]`` in the frames above), or per-pose sigmas; the level is then known.
-When the level is not given it is estimated by ``chi^2 / (6 N - p)`` (p parameters) and the
-result says so.
+
+Estimated components are restricted (residual) maximum-likelihood estimates (REML; Patterson &
+Thompson 1971, Harville 1977), computed by Fisher scoring alternated with the Gauss-Newton steps
+until both the parameters and the components stop changing, so the result does not depend on the
+starting estimate.  REML accounts for the degrees of freedom taken by the fitted X, Z (, s).
 
 The covariance of (X, Z, s) is the inverse of the Gauss-Newton information ``J^T Sigma^-1 J`` at
-the optimum; the X block is ordered ``[dtheta (rad, 3), dt (m, 3)]`` with
+the optimum; with estimated noise it gets the Kenward & Roger (1997) small-sample correction (the
+extra variance from weighting with estimated components), and the effective degrees of freedom
+of each block's variance (Satterthwaite 1946) are reported in ``noise["dof_effective"]`` for
+Student-t / F quantiles (:func:`handeye.result.uncertainty`).
+
+The X block of the covariance is ordered ``[dtheta (rad, 3), dt (m, 3)]`` with
 ``R_true = Exp(dtheta) R_est`` and ``t_true = t_est + dt`` in X's parent frame.
 """
 
@@ -54,9 +63,11 @@ from . import se3
 from .errors import DegenerateMotionError, HandEyeError
 
 LOSSES = ("linear", "huber", "cauchy")
-NOISE_MODELS = ("auto", "diagonal", "isotropic")
+NOISE_MODELS = ("auto", "diagonal", "isotropic", "auto5")
 #: Mahalanobis radius (6 dof) beyond which robust losses down-weight a station: sqrt(chi2_6(0.95)).
 ROBUST_RADIUS = float(np.sqrt(12.5916))
+#: With a robust loss, the variance components are updated this many times, then frozen.
+ROBUST_NOISE_UPDATES = 10
 #: Smallest variance (rad^2 or m^2) a component may take, so exact data keep finite weights.
 VARIANCE_FLOOR = 1e-24
 #: Smallest variance relative to the initial residual variance of its kind (rotation, translation).
@@ -278,16 +289,30 @@ _COMPONENTS = {
                  ("sensor", (0,)), ("sensor", (1,)), ("sensor", (2,)),
                  ("sensor", (3,)), ("sensor", (4,)), ("sensor", (5,))],
     "isotropic": [("robot", (0, 1, 2)), ("robot", (3, 4, 5)), ("sensor", (0, 1, 2)), ("sensor", (3, 4, 5))],
-    "auto": [("robot", (0, 1, 2)), ("robot", (3, 4, 5)), ("sensor", (0, 1, 2)),
+    "auto": [("robot", (0, 1, 2)), ("robot", (3, 4, 5)), ("sensor", (0, 1)), ("sensor", (2,)),
              ("sensor", (3, 4)), ("sensor", (5,))],
+    "auto5": [("robot", (0, 1, 2)), ("robot", (3, 4, 5)), ("sensor", (0, 1, 2)),
+              ("sensor", (3, 4)), ("sensor", (5,))],
     "lumped": [("sensor", (0, 1, 2)), ("sensor", (3, 4, 5))],
 }
 _COMPONENT_NAMES = {
     "diagonal": ["robot_rot", "robot_trans", "sensor_rot_x", "sensor_rot_y", "sensor_rot_z",
              "sensor_trans_x", "sensor_trans_y", "sensor_trans_z"],
     "isotropic": ["robot_rot", "robot_trans", "sensor_rot", "sensor_trans"],
-    "auto": ["robot_rot", "robot_trans", "sensor_rot", "sensor_trans_xy", "sensor_trans_z"],
+    "auto": ["robot_rot", "robot_trans", "sensor_rot_xy", "sensor_rot_z", "sensor_trans_xy", "sensor_trans_z"],
+    "auto5": ["robot_rot", "robot_trans", "sensor_rot", "sensor_trans_xy", "sensor_trans_z"],
     "lumped": ["rot", "trans"],
+}
+
+
+MODEL_DESCRIPTIONS = {
+    "auto": "isotropic robot; sensor tilts (x, y) and rotation about the optical axis (z), lateral (x, y) "
+            "and depth (z) translation, in the sensor frame",
+    "auto5": "isotropic robot; sensor isotropic in rotation, lateral (x, y) and depth (z) translation "
+             "variances in the sensor frame",
+    "diagonal": "isotropic robot; sensor diagonal in the sensor frame",
+    "isotropic": "isotropic robot + isotropic sensor",
+    "lumped": "isotropic (too few stations for more components)",
 }
 
 
@@ -300,25 +325,145 @@ def _component_matrices(kind: str, Jg: np.ndarray, Js: np.ndarray) -> np.ndarray
     return np.stack(out)
 
 
-def _fisher_scoring(theta, Mk, r, P, w, floor):
-    """One Fisher-scoring step of the Gaussian ML equations for variance components.
+def _reml_terms(Mk, J, P, w, with_B=False):
+    """The pieces of the REML equations for variance components at the current linearization.
 
-    Solves ``sum_i tr(P M_k P M_l) theta_l = sum_i r^T P M_k P r`` (weights w_i per station) with
-    theta >= floor (non-negative least squares in the metric of the information matrix).
+    With ``Sigma_i = sum_k theta_k M_ik`` (block diagonal over stations), ``W_i = Sigma_i^-1``,
+    the Gauss-Newton information ``H = sum_i J_i^T W_i J_i`` and the projection
+    ``Pi = W - W J H^-1 J^T W`` (all stations stacked), returns
+
+    * ``F_kl = tr(Pi M_k Pi M_l)`` (twice the REML Fisher information, Harville 1977 eq. (6.6);
+      Searle, Casella & McCulloch 1992, eq. (6.77)), expanded per station as
+      ``tr(W M_k W M_l) - 2 tr(H^-1 B_kl) + tr(H^-1 A_k H^-1 A_l)`` with
+      ``A_k = sum_i J_i^T W_i M_ik W_i J_i`` and ``B_kl = sum_i J_i^T W_i M_ik W_i M_il W_i J_i``
+      (the stacked 6N x 6N projection is never formed);
+    * ``A`` ``(K, p, p)``: ``-dH/dtheta_k`` (for the Satterthwaite degrees of freedom);
+    * ``H^-1``;
+    * with ``with_B``, ``B`` ``(K, K, p, p)``.
+
+    ``w`` are per-station weights (robust losses), applied as ``W_i -> w_i W_i``.
+    """
+    Pw = P * w[:, None, None]
+    PM = Pw[None] @ Mk                                           # W_i M_ik            (K, N, 6, 6)
+    K = Mk.shape[0]
+    F0 = PM.reshape(K, -1) @ np.swapaxes(PM, -1, -2).reshape(K, -1).T
+    WJ = Pw @ J                                                  # W_i J_i             (N, 6, p)
+    H = np.einsum("nap,naq->pq", J, WJ)
+    Hinv = np.linalg.inv(H)
+    V = Mk @ WJ[None]                                            # M_ik W_i J_i        (K, N, 6, p)
+    A = np.einsum("nap,knaq->kpq", WJ, V)
+    WV = Pw[None] @ V
+    VH = V @ Hinv
+    T2 = np.einsum("knap,lnap->kl", WV, VH)
+    HA = Hinv[None] @ A
+    T3 = np.einsum("kpq,lqp->kl", HA, HA)
+    F = F0 - T2 - T2.T + T3
+    if not with_B:
+        return 0.5 * (F + F.T), A, Hinv
+    B = np.einsum("knap,lnaq->klpq", WV, V)
+    return 0.5 * (F + F.T), A, Hinv, B
+
+
+def _reml_step(Mk, r, J, P, w, floor):
+    """One Fisher-scoring step of the REML equations for the variance components.
+
+    Solves ``sum_l tr(Pi M_k Pi M_l) theta_l = r^T W M_k W r`` (:func:`_reml_terms`; at the
+    Gauss-Newton optimum ``Pi r = W r``) with ``theta >= floor``, by non-negative least squares in
+    the metric of the information.  Its fixed point is the restricted (residual) maximum
+    likelihood estimate (Patterson & Thompson 1971; Harville 1977, eq. (6.6)): unlike plain ML,
+    it counts the degrees of freedom the fitted X, Z (, s) take from each component, which is
+    what keeps the error bars honest at 6-10 stations.
     """
     from scipy.optimize import nnls
 
-    K, n = Mk.shape[:2]
-    PM = P[None] @ Mk                                    # P_i M_ik
-    F = (PM * w[None, :, None, None]).reshape(K, -1) @ np.swapaxes(PM, -1, -2).reshape(K, -1).T
-    Pr = (P @ r[:, :, None])[:, :, 0]
-    g = ((Mk @ Pr[None, :, :, None])[..., 0] * (w[:, None] * Pr)[None]).reshape(K, -1).sum(1)
+    F, _, _ = _reml_terms(Mk, J, P, w)
+    Pr = (P @ r[:, :, None])[:, :, 0] * w[:, None]
+    g = np.einsum("na,knab,nb->k", Pr, Mk, Pr)
     d = np.sqrt(np.clip(np.diag(F), 1e-300, None))
-    Fn = F / np.outer(d, d) + 1e-10 * np.eye(len(d))
-    U = np.linalg.cholesky(Fn).T
-    y = np.linalg.solve(U.T, g / d)
+    Fn = F / np.outer(d, d)
+    # F is a Gram matrix (PSD); components that the data cannot tell apart make it nearly
+    # singular, so factor it through its eigenvalues, clipped at 1e-10 of the largest
+    lam, V = np.linalg.eigh(0.5 * (Fn + Fn.T))
+    lam = np.clip(lam, 1e-10 * max(lam[-1], 1e-300), None)
+    U = np.sqrt(lam)[:, None] * V.T                               # Fn = U^T U
+    y = (V.T @ (g / d)) / np.sqrt(lam)                            # U^T y = g / d
     x, _ = nnls(U, y)
     return np.maximum(x / d, floor)
+
+
+def kenward_roger(cov: np.ndarray, A: np.ndarray, B: np.ndarray, F: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Small-sample adjusted covariance of the fitted parameters when the noise is estimated.
+
+    ``Phi_A = Phi + 2 Phi [sum_kl W_kl (B_kl - A_k Phi A_l)] Phi`` with ``Phi = H^-1``,
+    ``W = Var(theta_hat) = 2 F^-1`` (REML) over the active components, ``A_k = -dH/dtheta_k`` and
+    ``B_kl`` of :func:`_reml_terms` (Kenward & Roger 1997, eqs. (2)-(5), with ``R_kl = 0``
+    because ``Sigma`` is linear in the components).  One ``Phi Lambda Phi`` is the extra variance
+    of the parameters caused by weighting with estimated variances (Kackar & Harville 1984), the
+    other the bias of ``H(theta_hat)^-1`` as an estimate of ``H(theta)^-1``.
+    """
+    act = np.flatnonzero(active)
+    if len(act) == 0:
+        return cov
+    Wt = 2.0 * np.linalg.pinv(F[np.ix_(act, act)])
+    Aa = A[act]
+    Ba = B[np.ix_(act, act)]
+    APA = Aa[:, None] @ cov[None, None] @ Aa[None, :]
+    Lam = np.einsum("kl,klpq->pq", Wt, Ba - APA)
+    extra = 2.0 * cov @ Lam @ cov
+    # the adjustment only widens; remove a numerically negative part in the metric of Phi
+    L = np.linalg.cholesky(cov)
+    D = np.linalg.solve(L, np.linalg.solve(L, 0.5 * (extra + extra.T)).T)
+    lam, U = np.linalg.eigh(0.5 * (D + D.T))
+    extra = L @ ((U * np.clip(lam, 0.0, None)) @ U.T) @ L.T
+    out = cov + extra
+    return 0.5 * (out + out.T)
+
+
+def _reml_loglik(theta, Mk, r, J, w) -> float:
+    """Restricted log-likelihood (up to a constant) of the model linearized at the current
+    parameters: ``-1/2 [sum_i log det Sigma_i + log det H + r^T Pi r]`` (Harville 1977, eq. (6.3));
+    ``-inf`` where a residual covariance is not positive definite."""
+    S = np.tensordot(theta, Mk, 1)
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        return -np.inf
+    Li = np.linalg.inv(L)
+    W = (np.swapaxes(Li, -1, -2) @ Li) * w[:, None, None]
+    logdet = 2.0 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum()
+    WJ = W @ J
+    H = np.einsum("nap,naq->pq", J, WJ)
+    sign, logdetH = np.linalg.slogdet(H)
+    if sign <= 0:
+        return -np.inf
+    Wr = (W @ r[:, :, None])[:, :, 0]
+    b = np.einsum("nap,na->p", J, Wr)
+    quad = float(np.sum(r * Wr) - b @ np.linalg.solve(H, b))
+    return -0.5 * (logdet + logdetH + quad)
+
+
+def satterthwaite_dof(cov: np.ndarray, A: np.ndarray, F: np.ndarray, active: np.ndarray,
+                      blocks: list) -> list:
+    """Effective degrees of freedom of estimated variances (Satterthwaite 1946).
+
+    For ``v = tr(C_block)``, ``C = H^-1``, the gradient in the variance components is
+    ``dv/dtheta_k = tr((C A_k C)_block)`` and ``Var(theta_hat) = 2 F^-1`` (REML), so
+    ``nu = 2 v^2 / Var(v_hat) = v^2 / (grad^T F^-1 grad)`` over the components not held at
+    their floor (Giesbrecht & Burns 1985; Kenward & Roger 1997, sec. 2).  With one component
+    this is ``6 N - p``.  Returns one ``nu`` per block (a slice of the parameters).
+    """
+    CAC = cov[None] @ A @ cov[None]
+    act = np.flatnonzero(active)
+    if len(act) == 0:
+        return [float("inf")] * len(blocks)
+    Finv = np.linalg.pinv(F[np.ix_(act, act)])
+    out = []
+    for sl in blocks:
+        v = float(np.trace(cov[sl, sl]))
+        grad = np.trace(CAC[:, sl, sl], axis1=1, axis2=2)[act]
+        var = float(grad @ Finv @ grad)
+        out.append(float(v * v / var) if var > 0 else float("inf"))
+    return out
 
 
 def _robust_weights(d2: np.ndarray, loss: str) -> np.ndarray:
@@ -398,9 +543,11 @@ def refine(
     loss: str = "linear",
     estimate_scale: bool = False,
     scale0: float = 1.0,
-    max_iterations: int = 50,
+    max_iterations: int = 200,
     tol: float = 1e-9,
-    noise_updates: int = 2,
+    noise_tol: float = 1e-5,
+    noise_updates: int | None = None,
+    small_sample: bool = True,
 ) -> Refinement:
     """Maximum-likelihood refinement of X and Z (and the sensor scale) from a closed form.
 
@@ -419,6 +566,14 @@ def refine(
         inverse of the weighted information (an approximation).
     estimate_scale : bool
         Also estimate the scale of the sensor translations (starting from ``scale0``).
+    max_iterations, tol, noise_tol : int, float, float
+        Iteration limit; convergence when the Gauss-Newton step is below ``tol`` (relative) and
+        no variance component changed by more than ``noise_tol`` of the largest one of its unit.
+    noise_updates : int or None
+        ``None`` (default, linear loss): update the variance components until convergence; an
+        integer freezes them after that many updates (robust losses: :data:`ROBUST_NOISE_UPDATES`).
+    small_sample : bool
+        Apply the Kenward-Roger correction to the covariance when the noise is estimated.
 
     Raises
     ------
@@ -495,24 +650,41 @@ def refine(
         floors = np.maximum(np.array([(vr if idx[0] < 3 else vt) * RELATIVE_FLOOR for _, idx in _COMPONENTS[kind]]),
                             VARIANCE_FLOOR)
     X_init, Z_init, s_init = X.copy(), Z.copy(), s
+    if noise_updates is None and loss != "linear":
+        # with a robust loss the weights and the variance components feed each other and drift
+        # together very slowly; freeze the components after ROBUST_NOISE_UPDATES updates
+        noise_updates = ROBUST_NOISE_UPDATES
     w = np.ones(n)
     converged = False
     it = 0
+    dtheta = 0.0
     for it in range(1, max_iterations + 1):
-        if not given and it <= noise_updates:
-            # Fisher scoring of the variance components at the current residuals, inflated by
-            # 6N / dof so that its fixed point has chi^2 = dof (the residuals of p fitted
-            # parameters are smaller than the noise).  After `noise_updates` reweightings the
-            # model is frozen and Gauss-Newton converges with fixed weights.
+        if not given and (noise_updates is None or it <= noise_updates):
+            # one REML (Fisher-scoring) step of the variance components at the current
+            # linearization, then a Gauss-Newton step with the new weights: the two converge
+            # together, so the result does not depend on where X started.
             Mk = _component_matrices(kind, Jg, Js)
-            S = np.tensordot(theta, Mk, 1)
-            Pinv = inverse(S)
-            d2 = _quad(r, Pinv)
-            w = _robust_weights(d2, loss)
-            theta = np.maximum(_fisher_scoring(theta, Mk, r, Pinv, w, floors) * (6 * n / dof), floors)
+            Pinv = inverse(np.tensordot(theta, Mk, 1))
+            w = _robust_weights(_quad(r, Pinv), loss)
+            new = _reml_step(Mk, r, J, Pinv, w, floors)
+            # safeguards of the scoring step: no component changes by more than a factor 100 in
+            # one step (a component driven to its floor at once makes the next weights extreme),
+            # and the step is halved (geometrically) until the restricted likelihood does not drop
+            new = np.clip(new, theta / 100.0, theta * 100.0)
+            l0 = _reml_loglik(theta, Mk, r, J, w)
+            for _ in range(20):
+                if _reml_loglik(new, Mk, r, J, w) >= l0 - 1e-9 * abs(l0):
+                    break
+                new = np.sqrt(new * theta)
+            # change relative to the largest component of the same unit (rad^2 or m^2)
+            unit = np.array([idx[0] < 3 for _, idx in _COMPONENTS[kind]])
+            ref = np.where(unit, new[unit].max(), new[~unit].max() if (~unit).any() else 1.0)
+            dtheta = float(np.max(np.abs(new - theta) / ref))
+            theta = new
             Pinv = inverse(np.tensordot(theta, Mk, 1))
         else:
             Pinv = inverse(covs(Jg, Js, theta))
+            dtheta = 0.0
         d2 = _quad(r, Pinv)
         w = _robust_weights(d2, loss)
         JtP = (np.swapaxes(J, -1, -2) @ Pinv) * w[:, None, None]
@@ -535,7 +707,8 @@ def refine(
         cache = _residuals(P, C, X, Z, s)
         J, Jg, Js, r = _jacobians(P, C, X, Z, s, setup, estimate_scale, cache)
         step = float(np.max(np.abs(delta[:12]) / (1.0 + np.abs(np.concatenate([X[:3, 3], Z[:3, 3]])).max())))
-        if step < tol and (given or it >= noise_updates):
+        frozen = given or (noise_updates is not None and it >= noise_updates)
+        if step < tol and (frozen or dtheta < noise_tol):
             converged = True
             break
 
@@ -546,7 +719,7 @@ def refine(
     w = _robust_weights(d2, loss)
     if not given:
         # the level (a common factor of the weights, which does not move the optimum) from
-        # chi^2 / dof at the optimum
+        # chi^2 / dof at the optimum; at the REML fixed point the factor is 1
         factor = float(np.sum(w * d2)) / dof
         theta, S, Pinv, d2 = theta * factor, S * factor, Pinv / factor, d2 / factor
         w = _robust_weights(d2, loss)
@@ -559,14 +732,36 @@ def refine(
     if given:
         desc = {"model": "given", "level": "given"}
     else:
-        desc = {"model": {"auto": "isotropic robot; sensor isotropic in rotation, lateral (x, y) and depth (z) "
-                                  "translation variances in the sensor frame",
-                          "diagonal": "isotropic robot; sensor diagonal in the sensor frame",
-                          "isotropic": "isotropic robot + isotropic sensor",
-                          "lumped": "isotropic (too few stations for more components)"}[kind],
-                "level": "estimated from the residuals (chi^2 / dof)",
+        Mk = _component_matrices(kind, Jg, Js)
+        F, A, _, B = _reml_terms(Mk, J, Pinv, w, with_B=True)
+        active = theta > 4 * floors
+        blocks = [slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)]
+        nu = satterthwaite_dof(cov, A, F, active, blocks)
+        if small_sample:
+            cov = kenward_roger(cov, A, B, F, active)
+        # Var(theta_hat) = 2 F^-1 (REML); sigma = sqrt(theta): std(sigma) = std(theta) / (2 sigma)
+        act = np.flatnonzero(active)
+        var_theta = np.zeros(len(theta))
+        if len(act):
+            var_theta[act] = 2.0 * np.diag(np.linalg.pinv(F[np.ix_(act, act)]))
+        sig = np.sqrt(theta)
+        robot = np.array([pose == "robot" for pose, _ in _COMPONENTS[kind]])
+        share = None
+        if robot.any():
+            Sr = np.tensordot(theta[robot], Mk[robot], 1)
+            share = {"rotation": float(np.trace(Sr[:, :3, :3], axis1=1, axis2=2).sum()
+                                       / np.trace(S[:, :3, :3], axis1=1, axis2=2).sum()),
+                     "translation": float(np.trace(Sr[:, 3:, 3:], axis1=1, axis2=2).sum()
+                                          / np.trace(S[:, 3:, 3:], axis1=1, axis2=2).sum())}
+        desc = {"model": MODEL_DESCRIPTIONS[kind],
+                "level": "estimated from the residuals (restricted maximum likelihood)",
                 "dof": int(dof),
-                "sigmas": {name: float(np.sqrt(t)) for name, t in zip(_COMPONENT_NAMES[kind], theta)}}
+                "dof_effective": {"X_rotation": nu[0], "X_translation": nu[1],
+                                  "Z_rotation": nu[2], "Z_translation": nu[3]},
+                "sigmas": {name: float(v) for name, v in zip(_COMPONENT_NAMES[kind], sig)},
+                "sigmas_std": {name: float(np.sqrt(vt) / (2 * v)) if a else None
+                               for name, v, vt, a in zip(_COMPONENT_NAMES[kind], sig, var_theta, active)},
+                **({"robot_share": share} if share else {})}
     return Refinement(
         X=X, Z=Z, scale=s, covariance=cov[:6, :6], covariance_Z=cov[6:12, 6:12],
         scale_std=float(np.sqrt(cov[12, 12])) if estimate_scale else None, covariance_full=cov,

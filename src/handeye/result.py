@@ -32,7 +32,7 @@ def describe_pose(T: np.ndarray) -> dict:
     }
 
 
-def norm_bound(cov3: np.ndarray, level: float = 0.95, dof: int | None = None) -> float:
+def norm_bound(cov3: np.ndarray, level: float = 0.95, dof: float | None = None) -> float:
     """Bound b with ``P(|e| <= b) = level`` for ``e ~ N(0, cov3)`` (3-vector).
 
     ``|e|^2`` is a weighted sum of chi-square(1) variables with the eigenvalues as weights; it is
@@ -47,21 +47,32 @@ def norm_bound(cov3: np.ndarray, level: float = 0.95, dof: int | None = None) ->
     if s1 <= 0:
         return 0.0
     a, nu = s2 / s1, s1**2 / s2
-    q = chi2.ppf(level, nu) if dof is None else nu * f.ppf(level, nu, dof)
+    q = chi2.ppf(level, nu) if dof is None or not np.isfinite(dof) else nu * f.ppf(level, nu, dof)
     return float(np.sqrt(a * q))
 
 
-def uncertainty(T: np.ndarray, cov: np.ndarray, level: float = 0.95, dof: int | None = None) -> dict:
-    """Standard deviations, per-axis intervals and error bounds of a pose with covariance
-    ``cov`` ordered ``[dtheta (rad), dt (m)]``, ``R_true = Exp(dtheta) R``, ``t_true = t + dt``.
-
-    ``dof``: when the noise level was estimated from residuals with ``dof`` degrees of freedom,
-    intervals use Student's t and bounds the F distribution instead of the normal/chi-square.
-    """
+def _quantile_z(level: float, dof) -> float:
     from scipy.stats import norm
     from scipy.stats import t as student
 
-    z = float(norm.ppf(0.5 + level / 2) if dof is None else student.ppf(0.5 + level / 2, dof))
+    return float(norm.ppf(0.5 + level / 2) if dof is None or not np.isfinite(dof)
+                 else student.ppf(0.5 + level / 2, dof))
+
+
+def uncertainty(T: np.ndarray, cov: np.ndarray, level: float = 0.95, dof=None) -> dict:
+    """Standard deviations, per-axis intervals and error bounds of a pose with covariance
+    ``cov`` ordered ``[dtheta (rad), dt (m)]``, ``R_true = Exp(dtheta) R``, ``t_true = t + dt``.
+
+    ``dof``: when the noise level was estimated from residuals, the (effective) degrees of
+    freedom of the estimated variances - one number, or ``(rotation, translation)`` for the two
+    blocks (Satterthwaite degrees of freedom, :func:`handeye.refine.satterthwaite_dof`).
+    Intervals then use Student's t and bounds the F distribution instead of the normal and
+    chi-square, which widens them by the uncertainty of the noise estimate itself.
+    """
+    dof_r, dof_t = (dof, dof) if dof is None or np.ndim(dof) == 0 else (dof[0], dof[1])
+    dof_r = None if dof_r is None or not np.isfinite(dof_r) else float(dof_r)
+    dof_t = None if dof_t is None or not np.isfinite(dof_t) else float(dof_t)
+    z_r, z_t = _quantile_z(level, dof_r), _quantile_z(level, dof_t)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     t = T[:3, 3]
     return {
@@ -71,11 +82,93 @@ def uncertainty(T: np.ndarray, cov: np.ndarray, level: float = 0.95, dof: int | 
         "std_rotation_deg": [float(v) for v in np.degrees(sd[:3])],
         "std_translation_mm": [float(v) for v in 1000.0 * sd[3:]],
         "level": level,
-        "interval_rotation_deg": [[float(-z * v), float(z * v)] for v in np.degrees(sd[:3])],
-        "interval_translation_m": [[float(c - z * v), float(c + z * v)] for c, v in zip(t, sd[3:])],
-        "bound_rotation_deg": float(np.degrees(norm_bound(cov[:3, :3], level, dof))),
-        "bound_translation_mm": float(1000.0 * norm_bound(cov[3:, 3:], level, dof)),
+        "interval_rotation_deg": [[float(-z_r * v), float(z_r * v)] for v in np.degrees(sd[:3])],
+        "interval_translation_m": [[float(c - z_t * v), float(c + z_t * v)] for c, v in zip(t, sd[3:])],
+        "bound_rotation_deg": float(np.degrees(norm_bound(cov[:3, :3], level, dof_r))),
+        "bound_translation_mm": float(1000.0 * norm_bound(cov[3:, 3:], level, dof_t)),
+        **({} if dof_r is None and dof_t is None else
+           {"dof_rotation": dof_r, "dof_translation": dof_t,
+            "quantiles": "Student t / F with these effective degrees of freedom of the estimated noise"}),
     }
+
+
+#: Below this many effective degrees of freedom the summary says that the noise estimate (and so
+#: the error bar) rests on few data.
+FEW_DOF = 15
+
+
+def noise_levels(noise: dict | None) -> dict | None:
+    """Readable robot and sensor noise levels (deg, mm) with their standard errors, from the
+    refinement's estimated noise model (``None`` when the noise was given)."""
+    if not noise or "sigmas" not in noise:
+        return None
+    sig, sd = noise["sigmas"], noise.get("sigmas_std") or {}
+
+    def level(name):
+        if name not in sig:
+            return None
+        f = 180.0 / np.pi if "rot" in name else 1000.0
+        e = sd.get(name)
+        return {"value": float(sig[name] * f), "std": None if e is None else float(e * f),
+                "unit": "deg" if "rot" in name else "mm"}
+
+    robot = {k: level(k) for k in ("robot_rot", "robot_trans") if k in sig}
+    sensor = {k: level(k) for k in sig if k.startswith("sensor_")}
+    lumped = {k: level(k) for k in ("rot", "trans") if k in sig}
+    out = {"definition": "estimated 1-sigma pose noise per station: robot (gripper-frame rotation, base-frame "
+                         "translation) and camera (sensor-frame rotation and translation)",
+           "robot": robot, "camera": sensor}
+    if lumped:
+        out["lumped"] = lumped
+    if "robot_share" in noise:
+        out["robot_share_of_residual_variance"] = noise["robot_share"]
+    return out
+
+
+def _fmt_level(v: dict | None) -> str:
+    if v is None:
+        return "?"
+    digits = 3 if v["unit"] == "deg" else 2
+    if v["std"] is None:
+        return f"~0 {v['unit']} (too small to resolve)"
+    return f"{v['value']:.{digits}f} +- {v['std']:.{digits}f} {v['unit']}"
+
+
+def noise_lines(noise: dict | None, estimated: bool | None, n_stations: int) -> list:
+    """Summary lines on the noise: its estimated levels (where the error comes from) and a note
+    when the estimate rests on few degrees of freedom."""
+    lv = noise_levels(noise) if estimated else None
+    if lv is None:
+        return []
+    lines = []
+    r, c = lv["robot"], lv["camera"]
+    if r:
+        lines.append(f"estimated noise per station (1 sigma, +- its standard error): robot poses "
+                     f"{_fmt_level(r.get('robot_rot'))} / {_fmt_level(r.get('robot_trans'))}")
+        names = {"sensor_rot": "rotation", "sensor_rot_xy": "tilt", "sensor_rot_z": "about the optical axis",
+                 "sensor_rot_x": "rot x", "sensor_rot_y": "rot y", "sensor_trans": "translation",
+                 "sensor_trans_xy": "lateral", "sensor_trans_x": "x", "sensor_trans_y": "y",
+                 "sensor_trans_z": "depth"}
+        lines.append("  camera: " + ", ".join(f"{names.get(k, k)} {_fmt_level(v)}" for k, v in c.items()))
+        share = lv.get("robot_share_of_residual_variance")
+        if share:
+            def who(f):
+                return "mostly the robot" if f > 0.7 else "mostly the camera" if f < 0.3 else "robot and camera alike"
+            lines.append(f"  the residuals come from: rotation {who(share['rotation'])} "
+                         f"({100 * share['rotation']:.0f}% robot), translation {who(share['translation'])} "
+                         f"({100 * share['translation']:.0f}% robot)")
+    elif "lumped" in lv:
+        lv_ = lv["lumped"]
+        lines.append(f"estimated noise per station (robot and camera lumped; too few stations to separate "
+                     f"them): {_fmt_level(lv_.get('rot'))} / {_fmt_level(lv_.get('trans'))}")
+    eff = noise.get("dof_effective") or {}
+    nu = min([v for k, v in eff.items() if k.startswith("X_")] or [float("inf")])
+    if nu < FEW_DOF:
+        lines.append(f"  NOTE: the noise estimate rests on few data (about {nu:.0f} effective degrees of freedom "
+                     f"from {n_stations} stations): the 95% bounds use Student-t/F quantiles and a small-sample "
+                     "covariance correction, so they are wide and themselves uncertain; record more stations "
+                     "(15 or more) for tighter, more reliable bounds")
+    return lines
 
 
 SAMPLE_LAYOUT = "x, y, z, qx, qy, qz, qw (translation in metres, quaternion scalar last)"
@@ -188,12 +281,17 @@ class Calibration:
     def _extra_dict(self) -> dict:
         out = {"refined": bool(self.refined)}
         if self.covariance is not None:
-            dof = (self.noise or {}).get("dof") if self.noise_estimated else None
+            dof_x = dof_z = (self.noise or {}).get("dof") if self.noise_estimated else None
+            eff = (self.noise or {}).get("dof_effective") if self.noise_estimated else None
+            if eff:
+                dof_x = (eff["X_rotation"], eff["X_translation"])
+                dof_z = (eff["Z_rotation"], eff["Z_translation"])
             out["uncertainty"] = {
-                "X": uncertainty(self.X, self.covariance, dof=dof),
-                **({"Z": uncertainty(self.Z, self.covariance_Z, dof=dof)} if self.covariance_Z is not None else {}),
+                "X": uncertainty(self.X, self.covariance, dof=dof_x),
+                **({"Z": uncertainty(self.Z, self.covariance_Z, dof=dof_z)} if self.covariance_Z is not None else {}),
                 "noise_model": self.noise,
                 "noise_level": "estimated from the residuals" if self.noise_estimated else "given",
+                **({"noise_levels": noise_levels(self.noise)} if self.noise_estimated and noise_levels(self.noise) else {}),
             }
         if self.scale is not None:
             out["sensor_scale"] = {"value": float(self.scale),
@@ -207,7 +305,8 @@ class Calibration:
     def summary(self) -> str:
         """A readable multi-line summary naming frames, units and quaternion order."""
         d = self.to_dict()
-        how = f"{self.method} + maximum-likelihood refinement" if self.refined else f"{self.method} (closed form)"
+        how = (f"{self.method} (starting estimate) + maximum-likelihood refinement" if self.refined
+               else f"{self.method} (closed form)")
         lines = [f"handeye: {self.setup.replace('_', '-')} calibration, method {how}, "
                  f"{self.n_stations} stations, {self.n_motions} motions ({self.pairing} pairing)"]
         for key in ("X", "Z"):
@@ -245,6 +344,7 @@ class Calibration:
                          + "  ".join(f"[{lo:.6f}, {hi:.6f}]" for lo, hi in x["interval_translation_m"]))
             lines.append(f"  95% bounds: rotation error <= {x['bound_rotation_deg']:.4f} deg, "
                          f"translation error <= {x['bound_translation_mm']:.3f} mm")
+            lines += noise_lines(self.noise, self.noise_estimated, self.n_stations)
         elif not self.refined:
             lines.append("closed form only (no refinement, no covariance)")
         if self.scale is not None:

@@ -260,31 +260,40 @@ class Arm:
         p = F[..., -1:, :3, 3]
         return np.swapaxes(np.concatenate([z, np.cross(z, p - o)], -1), -1, -2)
 
-    def ik(self, rng: np.random.Generator, base_T_flange: np.ndarray, *, starts: int = 12,
-           iterations: int = 80, tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+    def ik(self, rng: np.random.Generator, base_T_flange: np.ndarray, *, starts: int = 3,
+           iterations: int = 40, tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
         """Numerical inverse kinematics by damped least squares (Wampler 1986; Buss 2004 eq. (11))
         from ``starts`` random configurations per pose, vectorized over poses and starts.
 
         Returns joint angles ``(N, 6)`` and a mask ``(N,)`` of the poses reached (position within
         1e-7 m and rotation within 1e-7 rad); unreached rows hold the best attempt.
         """
+        from .refine import _log_so3
+
         T = np.asarray(base_T_flange, float)
         n = len(T)
         Td = np.repeat(T, starts, axis=0)
         q = rng.uniform(-np.pi, np.pi, size=(n * starts, 6))
+        err = np.full(n * starts, np.inf)
+        active = np.arange(n * starts)          # configurations still iterating
         lam2 = 1e-4
-        for _ in range(iterations):
-            F = self.fk(q)
-            e = np.concatenate([se3.log_so3(Td[:, :3, :3] @ np.swapaxes(F[:, :3, :3], -1, -2)),
-                                Td[:, :3, 3] - F[:, :3, 3]], -1)
-            if np.max(np.sum(e**2, -1).reshape(n, starts).min(1)) < tol**2:
+        for _ in range(iterations + 1):
+            F = self.frames(q[active])
+            Fe = F[:, -1]
+            e = np.concatenate([_log_so3(Td[active, :3, :3] @ np.swapaxes(Fe[:, :3, :3], -1, -2)),
+                                Td[active, :3, 3] - Fe[:, :3, 3]], -1)
+            err[active] = np.sum(e**2, -1)
+            done = err[active] < tol**2
+            active, e, F = active[~done], e[~done], F[~done]
+            if len(active) == 0 or _ == iterations:
                 break
-            J = self.jacobian(q)
+            z, o = F[:, :-1, :3, 2], F[:, :-1, :3, 3]
+            J = np.swapaxes(np.concatenate([z, np.cross(z, F[:, -1:, :3, 3] - o)], -1), -1, -2)
             JJt = J @ np.swapaxes(J, -1, -2) + lam2 * np.eye(6)
             dq = (np.swapaxes(J, -1, -2) @ np.linalg.solve(JJt, e[..., None]))[..., 0]
             # limit the step so that far-off starts do not jump around
             step = np.linalg.norm(dq, axis=-1, keepdims=True)
-            q = q + dq * np.minimum(1.0, 0.5 / np.maximum(step, 1e-300))
+            q[active] = q[active] + dq * np.minimum(1.0, 0.5 / np.maximum(step, 1e-300))
         F = self.fk(q)
         err_r = se3.rotation_angle(Td[:, :3, :3] @ np.swapaxes(F[:, :3, :3], -1, -2)).reshape(n, starts)
         err_t = np.linalg.norm(Td[:, :3, 3] - F[:, :3, 3], axis=-1).reshape(n, starts)

@@ -132,6 +132,20 @@ def _uncertainty_block(name: str, u: dict) -> str:
             f"<pre>{cov}</pre></details>")
 
 
+def _noise_levels(model: dict, data: dict) -> str:
+    """Where the error comes from: the estimated robot and camera noise levels (summary lines of
+    :func:`handeye.result.noise_lines`); nothing for a given noise model or a malformed file."""
+    from ..result import noise_lines
+
+    try:
+        lines = noise_lines(model, "sigmas" in model, int(data.get("n_stations", 0)))
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError):
+        return ""
+    if not lines:
+        return ""
+    return ("<ul id='noise-levels'>" + "".join(f"<li>{escape(line.strip())}</li>" for line in lines) + "</ul>")
+
+
 def _uncertainty(data: dict) -> str:
     u = data.get("uncertainty")
     known = isinstance(u, dict) and all(
@@ -142,6 +156,7 @@ def _uncertainty(data: dict) -> str:
         if model:
             parts.append(f"<p>Noise model: {escape(str(model.get('model', '')))}; level "
                          f"{escape(str(model.get('level', u.get('noise_level', ''))))}.</p>")
+            parts.append(_noise_levels(model, data))
         return "".join(parts)
     parts = []
     for k in ("uncertainty", "covariance"):
