@@ -3,6 +3,11 @@
 Writes ``examples/eye_in_hand/robot.csv`` (base_T_gripper), ``sensor.csv`` (cam_T_target) and
 ``truth.yaml`` (the X and Z that generated them).  15 look-at stations, noise 0.05 deg / 0.5 mm on
 the robot and 0.1 deg / 1 mm on the camera.
+
+The target lies on the table at z = 0.02 m in front of the robot with its z axis pointing down,
+into the table (OpenCV's target convention: z into the board, away from the camera that sees its
+front), so the camera looks down at it from above and every ``cam_T_target`` has a positive
+``[2, 3]`` (target in front of the camera) and ``[2, 2]`` (its z axis points away from the camera).
 """
 
 from pathlib import Path
@@ -34,6 +39,8 @@ def main() -> None:
     write_csv(OUT / "robot.csv", noisy.base_T_gripper, "base_T_gripper per station (robot forward kinematics)")
     write_csv(OUT / "sensor.csv", noisy.cam_T_target, "cam_T_target per station (target pose seen by the camera)")
     truth = {"comment": "ground truth; transforms are parent_T_child, metres, row-major 4x4",
+             "target_convention": "target z axis points into the board, away from the camera (OpenCV); "
+                                  "the board lies on the table, its z axis pointing down",
              "gripper_T_cam": X.round(12).tolist(), "base_T_target": Z.round(12).tolist()}
     (OUT / "truth.yaml").write_text(yaml.safe_dump(truth, sort_keys=False))
 

@@ -19,8 +19,9 @@ BOX = [[-0.5, 1.5], [-1.0, 1.0], [-1.0, 1.0]]
 
 
 def about(axis, degrees):
-    """Robot poses turning the gripper about one of its own axes."""
-    G0 = se3.make(np.eye(3), [0.5, 0.0, 0.4])
+    """Robot poses turning the gripper about one of its own axes, the gripper pointing down at the
+    target on the table (the camera sees the target's front: its z axis points down, into the board)."""
+    G0 = se3.make(se3.rot([1.0, 0.0, 0.0], np.pi), [0.5, 0.0, 0.4])
     R = se3.rot(np.broadcast_to(np.asarray(axis, float), (len(degrees), 3)), np.radians(degrees))
     return G0 @ se3.make(R, np.zeros(3))
 
@@ -188,11 +189,11 @@ def test_cli_plan_choose_evaluate_next(files, capsys):
     Xs, Zs = _pose_text(X), _pose_text(Z)
     out = tmp / "chosen.csv"
     rc = cli.main(["plan", "choose", "-k", "6", "--setup", "eye-in-hand", "--X", Xs, "--Z", Zs,
-                   "--generate", "80", "--refine", "0", "--bounds", "0.0,1.2,-0.6,0.6,-0.8,0.0", "-o", str(out),
+                   "--generate", "80", "--refine", "0", "--bounds", "0.0,1.2,-0.6,0.6,0.0,0.8", "-o", str(out),
                    "--report", str(tmp / "plan.json")])
     assert rc == 0
     chosen = read_poses(out).poses
-    assert len(chosen) == 6 and in_bounds(chosen, [[0, 1.2], [-0.6, 0.6], [-0.8, 0.0]]).all()
+    assert len(chosen) == 6 and in_bounds(chosen, [[0, 1.2], [-0.6, 0.6], [0.0, 0.8]]).all()
     rc = cli.main(["plan", "evaluate", "--robot", str(out), "--setup", "eye-in-hand", "--X", Xs, "--Z", Zs])
     assert rc == 0 and "predicted X error" in capsys.readouterr().out
     rc = cli.main(["plan", "next", "--robot", str(robot), "--sensor", str(sensor), "--setup", "eye-in-hand",

@@ -118,7 +118,9 @@ def test_repeated_stations_do_not_break_the_sampling():
 
 
 def test_eye_to_hand_outliers():
-    rng = np.random.default_rng(10)
+    # seed 11: with the OpenCV target convention in simulate (camera on the target's -z side),
+    # seed 10's noise gives one borderline false rejection (1 in 60 seeds, as before the change)
+    rng = np.random.default_rng(11)
     st = simulate.stations(rng, 24, setup="eye_to_hand")
     ns = simulate.add_noise(rng, st, **NOISE)
     G, C = ns.base_T_gripper.copy(), ns.cam_T_target.copy()

@@ -1,4 +1,6 @@
 comment: ground truth; transforms are parent_T_child, metres, row-major 4x4
+target_convention: target z axis points into the board, away from the camera (OpenCV);
+  the board lies on the table, its z axis pointing down
 gripper_T_cam:
 - - 0.825553741836
   - -0.549177869609

@@ -34,7 +34,7 @@ import numpy as np
 
 from . import diagnostics, motions, se3
 from .core import DEFAULT_METHOD
-from .errors import DegenerateMotionError, HandEyeError
+from .errors import DegenerateMotionError, HandEyeError, HandEyeWarning
 from .sensitivity import (
     Prediction,
     _predict,
@@ -44,6 +44,7 @@ from .sensitivity import (
     ideal_stations,
     station_pairs,
 )
+from .simulate import sees_front
 
 CRITERIA = ("A", "D")
 #: Step of the numeric Jacobians of the design criterion (radians, metres).
@@ -218,6 +219,12 @@ def evaluate_plan(
     pairs = station_pairs(G, C, pairing)
     A, B = batched_motions(G, C, pairs, setup)
     expl: list[str] = []
+    back = np.flatnonzero(~sees_front(C))
+    if len(back):
+        expl.append(convention_note(C, "planned stations") or
+                    f"at {len(back)} of {len(G)} stations (counted from 1: "
+                    f"{', '.join(str(int(i) + 1) for i in back[:10])}{', ...' if len(back) > 10 else ''}) the camera "
+                    f"does not see the front of the target with the assumed X and Z ({FRONT_RULE}): replace them")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -302,20 +309,25 @@ def generate_candidates(
     cone_deg: float = 45.0,
     distance=(0.3, 0.7),
     roll_deg: float = 180.0,
+    centre=(0.0, 0.0),
     seed: int | None = 0,
     max_draws: int = 1_000_000,
 ) -> np.ndarray:
     """``n`` robot poses ``(n, 4, 4)`` whose gripper lies inside ``bounds`` and from which the
-    target is seen.
+    front of the target is seen.
 
     The camera is placed in the target frame at a distance uniform in ``distance`` (m), in a
-    direction uniform (in solid angle) inside a cone of ``cone_deg`` about the target's normal,
-    looking at the target centre (:func:`handeye.simulate.look_at`), with a roll about its
-    optical axis uniform in ``+-roll_deg`` (a cable-limited wrist may allow less than 180);
-    the robot pose follows from the assumed X and Z, and poses outside the bounds are dropped.
-    Raises :class:`HandEyeError` if too few of ``max_draws`` fall inside.
+    direction uniform (in solid angle) inside a cone of ``cone_deg`` about the normal on the
+    printed side of the board (the target's ``-z`` side: its z axis points into the board,
+    OpenCV's convention, :func:`handeye.simulate.front_positions`), looking at the point
+    ``centre`` (x, y in the target plane, m; e.g. the middle of a board whose origin is a corner)
+    (:func:`handeye.simulate.look_at`), with a roll about its optical axis uniform in
+    ``+-roll_deg`` (a cable-limited wrist may allow less than 180); the robot pose follows from
+    the assumed X and Z, and poses outside the bounds are dropped.  Raises
+    :class:`HandEyeError` if too few of ``max_draws`` fall inside; when a Z turned the other way
+    (target z out of the board) would have given poses inside, the message says so.
     """
-    from .simulate import look_at
+    from .simulate import front_positions, look_at
 
     b = check_bounds(bounds)
     setup = motions.normalize_setup(setup)
@@ -329,33 +341,85 @@ def generate_candidates(
     d = np.asarray(distance, float)
     if d.shape != (2,) or not (0 < d[0] <= d[1]):
         raise HandEyeError(f"distance must be (min, max) with 0 < min <= max metres, got {distance!r}")
+    c = np.asarray(centre, float)
+    if c.shape != (2,) or not np.isfinite(c).all():
+        raise HandEyeError(f"centre must be (x, y) in the target plane, metres, got {centre!r}")
+    look = np.array([c[0], c[1], 0.0])
     rng = np.random.default_rng(seed)
-    found, got, drawn = [], 0, 0
+    found, got, drawn, flipped = [], 0, 0, 0
     batch = max(4 * n, 1000)
+
+    def robot(target_T_cam, Zt):
+        if setup == "eye_in_hand":
+            return Zt @ target_T_cam @ se3.inv(X)
+        return X @ se3.inv(target_T_cam) @ se3.inv(Zt)
+
     while got < n:
         if drawn >= max_draws:
+            hint = ""
+            if flipped:
+                hint = (f"; with Z turned by 180 degrees about its x axis (a target z axis pointing out of the "
+                        f"board, towards the camera) {flipped} would: handeye's target z axis points INTO the "
+                        "board, away from the camera (OpenCV's convention, docs/conventions.md), so check Z")
             raise HandEyeError(f"only {got} of {drawn} generated poses lie inside the bounds {b.tolist()}: widen "
-                               "the bounds, the cone or the distance range, or check X and Z")
-        c = rng.uniform(np.cos(np.radians(cone_deg)), 1.0, batch)
-        phi = rng.uniform(0.0, 2.0 * np.pi, batch)
-        s = np.sqrt(1.0 - c**2)
-        pos = np.stack([s * np.cos(phi), s * np.sin(phi), c], -1) * rng.uniform(d[0], d[1], batch)[:, None]
+                               f"the bounds, the cone or the distance range, or check X and Z{hint}")
+        pos = front_positions(rng, batch, cone_deg=cone_deg, distance=d) + look
         roll = rng.uniform(-np.radians(roll_deg), np.radians(roll_deg), batch)
-        target_T_cam = look_at(pos, np.zeros((batch, 3)), roll)
-        if setup == "eye_in_hand":
-            G = Z @ target_T_cam @ se3.inv(X)
-        else:
-            G = X @ se3.inv(target_T_cam) @ se3.inv(Z)
-        G = G[in_bounds(G, b)]
-        found.append(G)
-        got += len(G)
+        target_T_cam = look_at(pos, np.broadcast_to(look, (batch, 3)).copy(), roll)
+        G = robot(target_T_cam, Z)
+        inside = in_bounds(G, b)
+        if not inside.any():
+            flipped += int(in_bounds(robot(target_T_cam, Z @ _FLIP), b).sum())
+        found.append(G[inside])
+        got += int(inside.sum())
         drawn += batch
     return np.concatenate(found)[:n]
 
 
+#: A half-turn about x: turns a target frame with z out of the board into one with z into it.
+_FLIP = se3.make(se3.rot([1.0, 0.0, 0.0], np.pi), np.zeros(3))
+
+#: The target-frame rule the planner assumes, as said in messages and plan files.
+FRONT_RULE = ("the camera must be on the target's -z side: handeye's target z axis points into the board, away "
+              "from a camera that sees its front (OpenCV's convention, docs/conventions.md)")
+
+
+def convention_note(cam_T_target, what: str = "stations") -> str | None:
+    """A warning text when sensor poses ``(N, 4, 4)`` look like the other target convention.
+
+    handeye (and OpenCV) define a planar target's z axis *into* the board, so a camera that sees
+    the front has ``cam_T_target[2, 3] > 0`` and ``cam_T_target[2, 2] > 0``
+    (:func:`handeye.simulate.sees_front`).  When more of the poses would see the front with the
+    target frame turned by 180 degrees about its x axis (z out of the board, towards the camera),
+    the poses, or the Z that predicts them, follow the other convention, and the planner's
+    candidates would put the camera behind the board.  Returns None when the poses agree with
+    handeye's convention.
+    """
+    C = np.asarray(cam_T_target, dtype=float)
+    front, other = int(sees_front(C).sum()), int(sees_front(C @ _FLIP).sum())
+    if other <= front:
+        return None
+    return (f"{other} of {len(C)} {what} see the target from its +z side (its z axis points towards the camera): "
+            "handeye assumes the target z axis points INTO the board (OpenCV's convention, docs/conventions.md), "
+            "so with this Z planned cameras would be behind the board. If your target frame's z axis points out of "
+            "the board, turn Z and the sensor poses by 180 degrees about the target x axis (right-multiply by "
+            "diag(1, -1, -1, 1))")
+
+
+def _pose_rows(T: np.ndarray) -> list:
+    """Poses as ``[x, y, z, qx, qy, qz, qw]`` rows (metres, scalar-last quaternion)."""
+    q = se3.quat_from_matrix(T[:, :3, :3])
+    return [[float(v) for v in np.concatenate([t, qq])] for t, qq in zip(T[:, :3, 3], q)]
+
+
 @dataclass
 class PlanChoice:
-    """Result of :func:`choose_poses` / :func:`next_best_pose`."""
+    """Result of :func:`choose_poses` / :func:`next_best_pose`.
+
+    ``n_eligible`` counts the candidates inside the bounds from which the camera sees the front
+    of the target; ``n_back`` those inside the bounds that do not (never chosen).  ``warnings``
+    hold convention notes (:func:`convention_note`).
+    """
 
     indices: list
     base_T_gripper: np.ndarray = field(repr=False)
@@ -366,12 +430,30 @@ class PlanChoice:
     n_fixed: int
     evaluation: PlanEvaluation | None = None
     exchanges: int = 0
+    n_back: int = 0
+    X: np.ndarray | None = field(default=None, repr=False)
+    Z: np.ndarray | None = field(default=None, repr=False)
+    setup: str = "eye_in_hand"
+    recorded: np.ndarray | None = field(default=None, repr=False)
+    warnings: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        d = {"handeye_plan": 1, "chosen_candidates": [int(i) for i in self.indices],
+        d = {"handeye_plan": 1, "setup": self.setup, "chosen_candidates": [int(i) for i in self.indices],
              "criterion": self.criterion, "criterion_value": float(self.criterion_value),
              "n_candidates": self.n_candidates, "n_eligible_in_bounds": self.n_eligible,
-             "n_recorded": self.n_fixed, "exchanges": self.exchanges}
+             "n_back_of_target": self.n_back, "n_recorded": self.n_fixed, "exchanges": self.exchanges,
+             "target_convention": FRONT_RULE,
+             "poses": {"frame": "base_T_gripper (pose of the gripper in the robot base frame), in the order chosen",
+                       "units": "m", "columns": ["x", "y", "z", "qx", "qy", "qz", "qw"],
+                       "chosen": _pose_rows(np.asarray(self.base_T_gripper))}}
+        if self.recorded is not None and len(self.recorded):
+            d["poses"]["recorded"] = _pose_rows(np.asarray(self.recorded))
+        if self.X is not None and self.Z is not None:
+            x, z = ("gripper_T_cam", "base_T_target") if self.setup == "eye_in_hand" else ("base_T_cam", "gripper_T_target")
+            d["assumed"] = {"X": {"name": x, "matrix": np.asarray(self.X).tolist()},
+                            "Z": {"name": z, "matrix": np.asarray(self.Z).tolist()}}
+        if self.warnings:
+            d["warnings"] = list(self.warnings)
         if self.evaluation is not None:
             d["evaluation"] = self.evaluation.to_dict()
         return d
@@ -380,7 +462,11 @@ class PlanChoice:
         what = "next pose" if self.n_fixed else "poses"
         lines = [f"handeye plan: chose {len(self.indices)} {what} of {self.n_eligible} eligible candidates "
                  f"({self.n_candidates} given), criterion {self.criterion}, {self.exchanges} exchanges: "
-                 f"candidates {', '.join(str(int(i)) for i in self.indices)}"]
+                 f"candidates {', '.join(str(int(i) + 1) for i in self.indices)} (counted from 1)"]
+        if self.n_back:
+            lines.append(f"{self.n_back} candidates inside the bounds do not see the front of the target and were "
+                         f"skipped ({FRONT_RULE})")
+        lines += [f"WARNING: {w}" for w in self.warnings]
         if self.evaluation is not None:
             lines += self.evaluation.summary().splitlines()
         return "\n".join(lines)
@@ -436,15 +522,29 @@ def choose_poses(
     Gc, Cc = ideal_stations(candidates, X, Z, setup)
     X, Z = np.asarray(X, float), np.asarray(Z, float)
     n = len(Gc)
-    eligible = np.flatnonzero(in_bounds(Gc, bounds)) if bounds is not None else np.arange(n)
+    inside = in_bounds(Gc, bounds) if bounds is not None else np.ones(n, bool)
+    front = sees_front(Cc)
+    eligible = np.flatnonzero(inside & front)
     k = int(k)
     if k < 1:
         raise HandEyeError(f"k must be >= 1, got {k}")
+    if k > inside.sum():
+        raise HandEyeError(f"cannot choose {k} poses: only {int(inside.sum())} of {n} candidates lie inside the bounds")
     if k > len(eligible):
-        raise HandEyeError(f"cannot choose {k} poses: only {len(eligible)} of {n} candidates lie inside the bounds")
+        flipped = int((inside & sees_front(Cc @ _FLIP)).sum())
+        hint = (f"; {flipped} would with a target z axis pointing out of the board (Z turned by 180 degrees about "
+                "x): check which way your target frame's z axis points" if flipped > len(eligible) else "")
+        raise HandEyeError(f"cannot choose {k} poses: only {len(eligible)} of the {int(inside.sum())} candidates "
+                           f"{'inside the bounds ' if bounds is not None else ''}see the front of the target "
+                           f"({FRONT_RULE}){hint}")
+    notes = []
     Fc = station_information(Gc[eligible], Cc[eligible], X, Z, setup, noise)
     if recorded is not None:
         Gr, Cr = ideal_stations(recorded, X, Z, setup)
+        note = convention_note(Cr, "recorded stations")
+        if note:
+            warnings.warn(note, HandEyeWarning, stacklevel=2)
+            notes.append(note)
         F0 = station_information(Gr, Cr, X, Z, setup, noise).sum(0)
         m = len(Gr)
     else:
@@ -491,7 +591,8 @@ def choose_poses(
         evaluation = evaluate_plan(G_plan, X=X, Z=Z, noise=noise, setup=setup, method=method, pairing=pairing)
     return PlanChoice(indices=[int(i) for i in idx], base_T_gripper=Gc[idx], criterion=criterion,
                       criterion_value=value, n_candidates=n, n_eligible=len(eligible), n_fixed=m,
-                      evaluation=evaluation, exchanges=swaps)
+                      evaluation=evaluation, exchanges=swaps, n_back=int((inside & ~front).sum()), X=X, Z=Z,
+                      setup=setup, recorded=Gr if m else None, warnings=notes)
 
 
 #: Motions solved per solver-aware refinement pass (bounds its cost).

@@ -722,7 +722,8 @@ def orbit_stations(angles_rad, axes, *, distance: float = 0.5, X=None, Z=None,
                    setup: str = "eye_in_hand") -> tuple[np.ndarray, np.ndarray]:
     """Stations with controlled motions: ``(base_T_gripper, cam_T_target)``, ``(M + 1, 4, 4)``.
 
-    Station 0 has the camera at ``distance`` on the target's normal, looking at its centre;
+    Station 0 has the camera at ``distance`` on the target's normal, on its printed side (the
+    target's ``-z`` side, OpenCV's convention), looking at its centre;
     station k is station 0 rotated by ``angles_rad[k-1]`` about ``axes[k-1]`` through the
     target centre (target frame).  With ``pairing="reference"`` every motion then has exactly
     the given angle, and its axis is the given axis seen from the camera of station 0.  The
@@ -736,7 +737,8 @@ def orbit_stations(angles_rad, axes, *, distance: float = 0.5, X=None, Z=None,
     Z = DEFAULT_Z if Z is None else np.asarray(Z, float)
     angles = np.atleast_1d(np.asarray(angles_rad, float))
     axes = np.broadcast_to(np.asarray(axes, float), angles.shape + (3,))
-    P0 = look_at(np.array([[0.0, 0.0, float(distance)]]), np.zeros((1, 3)), np.zeros(1))[0]  # target_T_cam
+    # target_T_cam: the camera on the printed side of the board (target -z; z points into the board)
+    P0 = look_at(np.array([[0.0, 0.0, -float(distance)]]), np.zeros((1, 3)), np.zeros(1))[0]
     P = np.concatenate([P0[None], se3.make(se3.rot(axes, angles), np.zeros(3)) @ P0])
     C = se3.inv(P)
     G = Z @ P @ se3.inv(X) if setup == "eye_in_hand" else X @ C @ se3.inv(Z)

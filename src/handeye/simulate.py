@@ -1,8 +1,14 @@
 """Synthetic stations with known ground truth, for tests, benchmarks, examples and planning.
 
 Stations are "look-at" poses: the camera sits at 0.3-0.7 m from a planar target, inside a cone
-about the target's normal, looking at the target's centre with a random roll - what a person
-teaching a robot would record.  Robot noise is applied in the gripper frame (right of
+about the target's normal on the side of its printed face, looking at the target's centre with a
+random roll - what a person teaching a robot would record.
+
+Target frame (OpenCV's, the one convention of handeye; ``docs/conventions.md``): the target's
+points lie in its ``z = 0`` plane and its z axis points *into* the board, away from a camera that
+sees its front.  A camera that sees the front therefore sits on the target's ``-z`` side, and a
+visible target has ``cam_T_target[2, 3] > 0`` (in front of the camera) and
+``cam_T_target[2, 2] > 0`` (its z axis points away from the camera): :func:`sees_front`.  Robot noise is applied in the gripper frame (right of
 ``base_T_gripper``), sensor noise in the camera frame (left of ``cam_T_target``), where PnP's
 errors live (depth along the camera z-axis).
 """
@@ -42,6 +48,34 @@ def look_at(cam_pos: np.ndarray, target_point: np.ndarray, roll: np.ndarray) -> 
     return se3.make(R, cam_pos)
 
 
+def front_positions(rng: np.random.Generator, n: int, *, cone_deg: float = 45.0, distance=(0.3, 0.7)) -> np.ndarray:
+    """``n`` camera positions ``(n, 3)`` in the target frame in front of the board: directions
+    uniform in solid angle inside a cone of ``cone_deg`` about the target's ``-z`` axis (the
+    side of its printed face; the z axis points into the board) and distances uniform in
+    ``distance`` (m)."""
+    c = rng.uniform(np.cos(np.radians(cone_deg)), 1.0, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    s = np.sqrt(1 - c**2)
+    return np.stack([s * np.cos(phi), s * np.sin(phi), -c], -1) * rng.uniform(distance[0], distance[1], n)[:, None]
+
+
+def sees_front(cam_T_target: np.ndarray, *, max_angle_deg: float = 90.0) -> np.ndarray:
+    """Which cameras ``(...,)`` see the front of a planar target at ``cam_T_target`` ``(..., 4, 4)``.
+
+    True when the target origin is in front of the camera (``cam_T_target[2, 3] > 0``) and the
+    camera lies on the printed side of the board (the target's ``-z`` side, OpenCV's convention)
+    with the board normal within ``max_angle_deg`` of the line of sight.  The camera centre in
+    the target frame is ``-R^T t``; it is on the front side when ``z_target . t > 0`` (the board's
+    z axis, in camera coordinates, points away from the camera).  For a camera that looks at the
+    origin this is ``cam_T_target[2, 2] > 0``.
+    """
+    T = np.asarray(cam_T_target, dtype=float)
+    t = T[..., :3, 3]
+    n = T[..., :3, 2]
+    cos = np.einsum("...i,...i->...", n, t) / np.maximum(np.linalg.norm(t, axis=-1), 1e-300)
+    return (t[..., 2] > 0) & (cos > np.cos(np.radians(max_angle_deg)))
+
+
 def random_transform(rng: np.random.Generator, angle_deg=(10.0, 50.0), translation_m=(0.05, 0.5)) -> np.ndarray:
     """A transform with rotation angle uniform in ``angle_deg`` about a random axis and each
     translation component uniform in ``+-translation_m`` (magnitude range)."""
@@ -63,6 +97,9 @@ def stations(
 ) -> Stations:
     """``n`` noise-free look-at stations for a setup, with X and Z random unless given.
 
+    The camera sees the front of the target (:func:`front_positions`, :func:`sees_front`):
+    every ``cam_T_target`` has ``[2, 3] > 0`` and ``[2, 2] > 0``.
+
     Eye-in-hand: the target is fixed (``Z = base_T_target``) and the camera on the gripper moves
     around it.  Eye-to-hand: the camera is fixed (``X = base_T_cam``) and the gripper presents
     the target (``Z = gripper_T_target``) inside the camera's view cone.
@@ -74,12 +111,8 @@ def stations(
     if Z is None:
         Z = se3.make(Rotation.random(random_state=rng).as_matrix(), rng.uniform(-0.8, 0.8, 3)) \
             if setup == "eye_in_hand" else random_transform(rng, (0.0, 40.0), (0.0, 0.1))
-    # directions inside a cone about +z, uniform in solid angle
-    cos_min = np.cos(np.radians(cone_deg))
-    c = rng.uniform(cos_min, 1.0, n)
-    phi = rng.uniform(0, 2 * np.pi, n)
-    s = np.sqrt(1 - c**2)
-    d = np.stack([s * np.cos(phi), s * np.sin(phi), c], -1) * rng.uniform(*distance, n)[:, None]
+    # camera positions on the printed side of the board (target -z, OpenCV's convention)
+    d = front_positions(rng, n, cone_deg=cone_deg, distance=distance)
     roll = rng.uniform(-np.pi, np.pi, n)
     centre = rng.normal(scale=0.02, size=(n, 3)) * [1, 1, 0]
     if setup == "eye_in_hand":

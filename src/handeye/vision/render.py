@@ -145,8 +145,9 @@ def visible_stations(
     span = float(np.linalg.norm(np.ptp(target.points[:, :2], axis=0)))
     f = float(np.mean(np.diag(intr.K)[:2]))
     dist = (f * span / (fill[1] * min(size)), f * span / (fill[0] * min(size)))
-    # simulate's stations view their frame from +z; a printed target is seen from -z (z into the board)
-    target_T_centre = se3.make(se3.rot([1.0, 0.0, 0.0], np.pi), centre)
+    # simulate's stations see the front of their frame (from -z: z points into the board, OpenCV's
+    # convention, as the target's own frame does); move that frame to the middle of the board
+    target_T_centre = se3.make(np.eye(3), centre)
     out_G, out_C = [], []
     st = simulate.stations(rng, 1, setup=setup, X=X, Z=Z)
     X, Zc = st.X, st.Z
