@@ -8,10 +8,19 @@ Public surface::
     solvers.names()
 
 Conventions: ``docs/conventions.md``.
+
+The package imports lazily (PEP 562 module ``__getattr__``): ``import handeye`` costs little
+more than importing numpy's neighbours, and the solvers, SciPy's rotation stack and the
+submodules (``handeye.se3``, ``handeye.io``, ...) are imported on first use.  This keeps
+``handeye --help`` and other quick commands fast.
 """
 
-from . import solvers
-from .core import calibrate, solve_axxb, solve_axzb
+from __future__ import annotations
+
+import importlib
+import sys
+import types
+
 from .errors import (
     AmbiguousSolutionError,
     DegenerateMotionError,
@@ -22,13 +31,53 @@ from .errors import (
     PoseError,
     SolverError,
 )
-from .result import Calibration
-from .sensitivity import sensitivity
 
 __version__ = "0.1.0"
+
+#: Public names defined in a submodule, imported on first access.
+_LAZY = {
+    "calibrate": "core", "solve_axxb": "core", "solve_axzb": "core",
+    "Calibration": "result", "sensitivity": "sensitivity",
+}
+#: Submodules reachable as attributes of the package (``handeye.se3.inv``) without an import.
+_SUBMODULES = (
+    "cli", "core", "diagnostics", "doctor", "errors", "io", "motions", "plan", "refine", "report",
+    "result", "robust", "se3", "sensitivity", "simulate", "solvers", "timesync", "vision",
+)
 
 __all__ = [
     "calibrate", "solve_axxb", "solve_axzb", "sensitivity", "solvers", "Calibration",
     "HandEyeError", "PoseError", "DegenerateMotionError", "AmbiguousSolutionError", "SolverError",
     "InputFileError", "HandEyeWarning", "NearDegenerateWarning",
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module 'handeye' has no attribute {name!r}")
+    globals()[name] = value          # later accesses skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
+
+
+class _Package(types.ModuleType):
+    """Keeps ``handeye.sensitivity`` the function when its submodule of the same name is imported.
+
+    (The import system sets a package attribute to each submodule it loads; with an eager
+    ``from .sensitivity import sensitivity`` the function won, and it still does.)
+    """
+
+    def __setattr__(self, name, value):
+        if name in _LAZY and _LAZY[name] == name and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

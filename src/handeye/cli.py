@@ -7,11 +7,27 @@ Exit codes: 0 success, 1 the data or a file is bad (one line on stderr says what
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 
-from . import solvers
 from .errors import HandEyeError
+
+# Heavy modules (the solvers, SciPy's rotation stack, the readers) are imported inside the
+# functions that use them, so that ``handeye --help`` and ``--version`` stay quick.
+
+SETUPS = ("eye-in-hand", "eye-to-hand")
+
+
+def _setup_arg(text: str) -> str:
+    """``--setup`` value: ``eye_in_hand`` and ``eye-in-hand`` (any case) are the same setup."""
+    return str(text).strip().lower().replace("_", "-")
+
+
+def _method_names() -> list:
+    from . import solvers
+
+    return solvers.names()
 
 
 def _add_inputs(p, *, solve: bool = True) -> None:
@@ -26,8 +42,8 @@ def _add_inputs(p, *, solve: bool = True) -> None:
     g.add_argument("--sensor-frames", metavar="PARENT:CHILD", help="TF frames of cam_T_target in the bag, e.g. camera_optical:target")
     g.add_argument("--robot-topic", metavar="TOPIC", help="pose topic (PoseStamped, TransformStamped, Odometry) for the robot")
     g.add_argument("--sensor-topic", metavar="TOPIC", help="pose topic for the sensor")
-    p.add_argument("--setup", required=True, choices=["eye-in-hand", "eye-to-hand"],
-                   help="eye-in-hand: X = gripper_T_cam; eye-to-hand: X = base_T_cam")
+    p.add_argument("--setup", required=True, type=_setup_arg, choices=SETUPS,
+                   help="eye-in-hand: X = gripper_T_cam; eye-to-hand: X = base_T_cam (eye_in_hand also accepted)")
     p.add_argument("--units", choices=["m", "mm"], default=None,
                    help="units of the files' translations (default: the file's 'units' key, else m)")
     p.add_argument("--robot-units", choices=["m", "mm"], default=None, help="units of the robot file only")
@@ -46,7 +62,7 @@ def _add_inputs(p, *, solve: bool = True) -> None:
                    help="known clock offset t_robot = t_sensor + S instead of estimating it")
     t.add_argument("--refine-offset", action="store_true", help="refine the clock offset jointly with X")
     if solve:
-        p.add_argument("--method", default="zhuang_roth", choices=solvers.names(), help="AX = XB solver (default zhuang_roth)")
+        p.add_argument("--method", default="zhuang_roth", choices=_method_names(), help="AX = XB solver (default zhuang_roth)")
 
 
 def _add_estimation(p) -> None:
@@ -86,13 +102,11 @@ def _estimation(args) -> dict:
                 estimate_scale=args.estimate_scale, seed=args.seed)
 
 
-def _add_calibrate(sub) -> None:
-    p = sub.add_parser(
-        "calibrate", help="solve for X from robot and sensor poses (files, a bag, or images)",
-        description="Hand-eye calibration from per-station robot poses (base_T_gripper) and sensor "
-                    "poses (cam_T_target), one row per station in the same order; from time-stamped "
-                    "streams (--sync, --bag) that are aligned in time first; or from images of a "
-                    "calibration target (--images, --target).")
+def _add_calibrate(p) -> None:
+    p.description = ("Hand-eye calibration from per-station robot poses (base_T_gripper) and sensor "
+                     "poses (cam_T_target), one row per station in the same order; from time-stamped "
+                     "streams (--sync, --bag) that are aligned in time first; or from images of a "
+                     "calibration target (--images, --target).")
     _add_inputs(p)
     p.add_argument("--pairing", default="auto", choices=["auto", "all", "consecutive", "reference", "strided"],
                    help="how stations are paired into motions (default auto: all pairs up to 100 stations)")
@@ -305,23 +319,25 @@ def _run_resolve(args) -> int:
     return 0
 
 
-def _add_tools(sub) -> None:
-    from .io.exports import FORMATS
-
-    d = sub.add_parser("doctor", help="check the inputs' conventions (inversions, units, setup) against the data",
-                       description="Try the alternative conventions against the data and say in plain words what "
-                                   "the data indicate. Never changes the input.")
+def _add_doctor(d) -> None:
+    d.description = ("Try the alternative conventions against the data and say in plain words what "
+                     "the data indicate. Never changes the input. Exit code 0 when the data agree with "
+                     "the conventions as given, 1 when a problem is printed.")
     _add_inputs(d, solve=False)
     d.set_defaults(func=_run_doctor)
 
-    r = sub.add_parser("report", help="write a self-contained HTML report of a result file")
+
+def _add_report(r) -> None:
     r.add_argument("result", help="result file (.yaml/.json) written by calibrate -o")
     r.add_argument("--output", "-o", required=True, metavar="FILE", help="HTML file to write")
     r.add_argument("--sensitivity", metavar="FILE", help="include a 'handeye sensitivity -o' result")
     r.add_argument("--plan", metavar="FILE", help="include a 'handeye plan ... --report' result")
     r.set_defaults(func=_run_report)
 
-    e = sub.add_parser("export", help="export a result to ROS 2, URDF/xacro, matrix or OpenCV formats")
+
+def _add_export(e) -> None:
+    from .io.exports import FORMATS
+
     e.add_argument("result", help="result file (.yaml/.json)")
     e.add_argument("--output", "-o", required=True, metavar="FILE")
     e.add_argument("--format", "-f", choices=FORMATS, help="default: from the output file name")
@@ -330,9 +346,10 @@ def _add_tools(sub) -> None:
     e.add_argument("--child-frame", metavar="NAME", help="child frame name (default: from the result)")
     e.set_defaults(func=_run_export)
 
-    s = sub.add_parser("resolve", help="re-solve a saved result with another method or more stations")
+
+def _add_resolve(s) -> None:
     s.add_argument("result", help="result file holding its samples")
-    s.add_argument("--method", choices=solvers.names(), help="solver (default: the result's)")
+    s.add_argument("--method", choices=_method_names(), help="solver (default: the result's)")
     s.add_argument("--pairing", choices=["auto", "all", "consecutive", "reference", "strided"])
     s.add_argument("--add-robot", metavar="FILE", help="more stations: robot poses base_T_gripper")
     s.add_argument("--add-sensor", metavar="FILE", help="more stations: sensor poses cam_T_target")
@@ -344,17 +361,45 @@ def _add_tools(sub) -> None:
     s.set_defaults(func=_run_resolve)
 
 
+def _plain_summary(doc: str | None) -> str:
+    """A docstring's first paragraph as plain text for a terminal: whole sentences, no reST.
+
+    Cross-references to internal functions (``(see :func:`rotation`)``, ``See :func:`x`.``) are
+    dropped; ``literal`` and :role:`name` markup keep their text.
+    """
+    para = re.split(r"\n\s*\n", (doc or "").strip(), maxsplit=1)[0]
+    text = " ".join(para.split())
+    role = r":\w+:`[^`]*`"
+    text = re.sub(rf"\s*\(see {role}\)", "", text)              # "(see :func:`rotation`)"
+    text = re.sub(rf",\s*see {role}", "", text)                    # ", see :mod:`.translation`"
+    text = re.sub(rf"(^|(?<=[.;]))\s*[Ss]ee {role}\s*\.?", "", text)  # a sentence "See :func:`x`."
+    text = re.sub(r":\w+:`~?\.?([^`]*)`", r"\1", text)            # :class:`SolverError` -> SolverError
+    text = re.sub(r"``([^`]*)``", r"\1", text).replace("`", "")
+    text = re.sub(r";\s*$", ".", " ".join(text.split()))
+    return text if not text or text.endswith(".") else text + "."
+
+
 def _run_methods(args) -> int:
+    import shutil
+    import textwrap
+
+    from . import solvers
     from .solvers import robot_world
+
+    width = max(60, min(shutil.get_terminal_size((100, 24)).columns, 120))
+
+    def show(name, func):
+        body = textwrap.wrap(_plain_summary(func.__doc__), width - 26) or [""]
+        print(f"  {name:22s}  {body[0]}")
+        for line in body[1:]:
+            print(" " * 26 + line)
 
     print("AX = XB (--method):")
     for name in solvers.names():
-        doc = (solvers.get(name).__doc__ or "").strip().splitlines()
-        print(f"  {name:22s} {doc[0] if doc else ''}")
+        show(name, solvers.get(name))
     print("AX = ZB (handeye.solve_axzb):")
     for name in robot_world.axzb_names():
-        doc = (robot_world.get_axzb(name).__doc__ or "").strip().splitlines()
-        print(f"  {name:22s} {doc[0] if doc else ''}")
+        show(name, robot_world.get_axzb(name))
     return 0
 
 
@@ -425,13 +470,13 @@ def _noise(args):
 def _add_geometry_args(p, robot_help: str) -> None:
     p.add_argument("--robot", required=True, metavar="FILE", help=robot_help)
     p.add_argument("--sensor", metavar="FILE", help="recorded sensor poses cam_T_target (to estimate X and Z)")
-    p.add_argument("--setup", required=True, choices=["eye-in-hand", "eye-to-hand"],
-                   help="eye-in-hand: X = gripper_T_cam; eye-to-hand: X = base_T_cam")
+    p.add_argument("--setup", required=True, type=_setup_arg, choices=SETUPS,
+                   help="eye-in-hand: X = gripper_T_cam; eye-to-hand: X = base_T_cam (eye_in_hand also accepted)")
     p.add_argument("--units", choices=["m", "mm"], default=None, help="units of the pose files' translations")
     p.add_argument("--calibration", metavar="FILE", help="assumed X and Z from a 'handeye calibrate' result file")
     p.add_argument("--X", dest="X", metavar="x,y,z,qx,qy,qz,qw", help="assumed X (metres, quaternion scalar last)")
     p.add_argument("--Z", dest="Z", metavar="x,y,z,qx,qy,qz,qw", help="assumed Z, the target placement (metres)")
-    p.add_argument("--method", default="zhuang_roth", choices=solvers.names(), help="AX = XB solver (default zhuang_roth)")
+    p.add_argument("--method", default="zhuang_roth", choices=_method_names(), help="AX = XB solver (default zhuang_roth)")
     p.add_argument("--pairing", default="auto", choices=["auto", "all", "consecutive", "reference", "strided"],
                    help="how stations are paired into motions (default auto)")
     _add_noise_args(p)
@@ -478,10 +523,9 @@ def _write_data(path, data: dict, protect=()) -> None:
     atomic_write(path, dump(data, path), protect=protect)
 
 
-def _add_sensitivity(sub) -> None:
-    p = sub.add_parser(
-        "sensitivity", help="Monte Carlo noise sensitivity of X for recorded or planned poses",
-        description="Perturb the stations with the noise model, re-solve every trial, and report the "
+def _add_sensitivity(p) -> None:
+    p.description = (
+                    "Perturb the stations with the noise model, re-solve every trial, and report the "
                     "distribution of X errors (deg, mm, per axis), the stations' leave-one-out influence "
                     "and a first-order prediction.  Optional sweeps show the error versus noise level, "
                     "number of stations, motion angle, angle between axes, and camera-target distance.")
@@ -576,9 +620,8 @@ def _candidates(args, X, Z, setup):
     return cand, bounds
 
 
-def _add_plan(sub) -> None:
-    p = sub.add_parser("plan", help="evaluate planned robot poses, choose the best k, or suggest the next pose",
-                       description="Motion planning before (or while) data are collected.")
+def _add_plan(p) -> None:
+    p.description = "Motion planning before (or while) data are collected."
     psub = p.add_subparsers(dest="plan_command", required=True, metavar="ACTION")
     e = psub.add_parser("evaluate", help="predicted accuracy, Lemma 2 degeneracy and per-axis observability of a plan")
     _add_geometry_args(e, "planned robot poses base_T_gripper")
@@ -588,12 +631,12 @@ def _add_plan(sub) -> None:
     c.add_argument("-k", type=int, required=True, help="number of poses to choose")
     c.add_argument("--robot", help=argparse.SUPPRESS)
     c.add_argument("--sensor", help=argparse.SUPPRESS)
-    c.add_argument("--setup", required=True, choices=["eye-in-hand", "eye-to-hand"])
+    c.add_argument("--setup", required=True, type=_setup_arg, choices=SETUPS)
     c.add_argument("--units", choices=["m", "mm"], default=None, help="units of the candidate file's translations")
     c.add_argument("--calibration", metavar="FILE", help="assumed X and Z from a 'handeye calibrate' result file")
     c.add_argument("--X", dest="X", metavar="x,y,z,qx,qy,qz,qw", help="assumed X (metres)")
     c.add_argument("--Z", dest="Z", metavar="x,y,z,qx,qy,qz,qw", help="assumed Z, the target placement (metres)")
-    c.add_argument("--method", default="zhuang_roth", choices=solvers.names())
+    c.add_argument("--method", default="zhuang_roth", choices=_method_names())
     c.add_argument("--pairing", default="auto", choices=["auto", "all", "consecutive", "reference", "strided"])
     _add_noise_args(c)
     _add_candidate_args(c)
@@ -653,21 +696,121 @@ def _run_plan_next(args) -> int:
     return _run_plan_choose(args, recorded=(robot, X, Z))
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="handeye", description="Robot hand-eye calibration.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    _add_calibrate(sub)
-    _add_tools(sub)
-    _add_sensitivity(sub)
-    _add_plan(sub)
-    m = sub.add_parser("methods", help="list the registered solvers")
+def _add_methods(m) -> None:
+    m.description = "The registered solvers, each with its paper and what it solves."
     m.set_defaults(func=_run_methods)
+
+
+#: The subcommands in the order ``handeye --help`` lists them: name -> (one-line help, builder).
+#: A builder adds the subcommand's arguments to its parser; only the one that runs is built.
+COMMANDS = {
+    "calibrate": ("solve for X from robot and sensor poses (files, a bag, or images)", _add_calibrate),
+    "doctor": ("check the inputs' conventions (inversions, units, setup, quaternion order, swapped files) "
+               "against the data", _add_doctor),
+    "report": ("write a self-contained HTML report of a result file", _add_report),
+    "export": ("export a result to ROS 2, URDF/xacro, matrix or OpenCV formats", _add_export),
+    "resolve": ("re-solve a saved result with another method or more stations", _add_resolve),
+    "sensitivity": ("Monte Carlo noise sensitivity of X for recorded or planned poses", _add_sensitivity),
+    "plan": ("evaluate planned robot poses, choose the best k, or suggest the next pose", _add_plan),
+    "methods": ("list the registered solvers", _add_methods),
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``handeye`` argument parser.
+
+    ``command=None`` builds every subcommand; otherwise only ``command`` gets its arguments
+    (the others are listed with their help line), so that ``handeye --help`` imports nothing
+    heavy: a builder imports what its choices need (the solver registry, the export formats).
+    """
+    from . import __version__
+
+    parser = argparse.ArgumentParser(prog="handeye", description="Robot hand-eye calibration.")
+    parser.add_argument("--version", action="version", version=f"handeye {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (help_line, build) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_line, description=help_line[0].upper() + help_line[1:] + ".")
+        if command is None or name == command:
+            build(p)
     return parser
+
+
+#: An argument that is a number or a comma-separated list of numbers beginning with a minus sign.
+_NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+def _single_value_options(parser: argparse.ArgumentParser) -> set:
+    """Option strings (in ``parser`` and its subcommands) that take exactly one value."""
+    out = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for p in action.choices.values():
+                out |= _single_value_options(p)
+        elif action.option_strings and action.nargs is None:
+            out.update(action.option_strings)
+    return out
+
+
+def _join_negative_values(parser: argparse.ArgumentParser, argv: list) -> list:
+    """``--bounds -1.2,0.5,...`` -> ``--bounds=-1.2,0.5,...``.
+
+    argparse takes a value that starts with ``-`` for an option unless it is a plain negative
+    number, so negative lists (``--bounds``, ``--X``) and exponents (``-1e-3``) would need ``=``.
+    """
+    options = _single_value_options(parser)
+    out, k = [], 0
+    while k < len(argv):
+        a = argv[k]
+        if a == "--":
+            out += argv[k:]
+            break
+        if a in options and k + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[k + 1]):
+            out.append(f"{a}={argv[k + 1]}")
+            k += 2
+            continue
+        out.append(a)
+        k += 1
+    return out
+
+
+def _unrecognized(argv: list, extras: list) -> str:
+    """The error for arguments argparse did not recognize; explains an unquoted glob."""
+    from pathlib import Path
+
+    files = [e for e in extras if not e.startswith("-")]
+    if files and files == extras:
+        # where the run of extra file names starts: right after an option's value?
+        for k in range(2, len(argv)):
+            if argv[k] == files[0] and argv[k - 2].startswith("-") and not argv[k - 1].startswith("-"):
+                option, first = argv[k - 2], argv[k - 1]
+                names = [first] + files
+                suffixes = {Path(n).suffix for n in names}
+                if len(suffixes) == 1 or all(Path(n).exists() for n in names):
+                    parents = {str(Path(n).parent) for n in names}
+                    folder = parents.pop() if len(parents) == 1 else "DIR"
+                    pattern = ("" if folder == "." else folder + "/") + "*" + (suffixes.pop() if len(suffixes) == 1 else "")
+                    return (f"{option} takes one value, but the shell passed {len(names)} file names ({first}, "
+                            f"{files[0]}{', ...' if len(files) > 1 else ''}): an unquoted glob was expanded "
+                            f"by the shell; quote it, e.g. {option} '{pattern}'")
+                break
+    return f"unrecognized arguments: {' '.join(extras)}"
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Parse a ``handeye`` command line (exits 2 with a message on a wrong one, like argparse)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(next((a for a in argv if a in COMMANDS), ""))
+    argv = _join_negative_values(parser, argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        commands.choices.get(getattr(args, "command", None), parser).error(_unrecognized(argv, extras))
+    return args
 
 
 def main(argv=None) -> int:
     """Entry point of the ``handeye`` command; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    args = parse_args(argv)
     try:
         return args.func(args)
     except HandEyeError as e:
