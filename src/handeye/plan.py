@@ -528,6 +528,12 @@ def choose_poses(
     k = int(k)
     if k < 1:
         raise HandEyeError(f"k must be >= 1, got {k}")
+    notes = []
+    if recorded is not None:
+        note = convention_note(ideal_stations(recorded, X, Z, setup)[1], "recorded stations")
+        if note:
+            warnings.warn(note, HandEyeWarning, stacklevel=2)
+            notes.append(note)
     if k > inside.sum():
         raise HandEyeError(f"cannot choose {k} poses: only {int(inside.sum())} of {n} candidates lie inside the bounds")
     if k > len(eligible):
@@ -537,14 +543,9 @@ def choose_poses(
         raise HandEyeError(f"cannot choose {k} poses: only {len(eligible)} of the {int(inside.sum())} candidates "
                            f"{'inside the bounds ' if bounds is not None else ''}see the front of the target "
                            f"({FRONT_RULE}){hint}")
-    notes = []
     Fc = station_information(Gc[eligible], Cc[eligible], X, Z, setup, noise)
     if recorded is not None:
         Gr, Cr = ideal_stations(recorded, X, Z, setup)
-        note = convention_note(Cr, "recorded stations")
-        if note:
-            warnings.warn(note, HandEyeWarning, stacklevel=2)
-            notes.append(note)
         F0 = station_information(Gr, Cr, X, Z, setup, noise).sum(0)
         m = len(Gr)
     else:

@@ -8,9 +8,10 @@ Target frame (OpenCV's, the one convention of handeye; ``docs/conventions.md``):
 points lie in its ``z = 0`` plane and its z axis points *into* the board, away from a camera that
 sees its front.  A camera that sees the front therefore sits on the target's ``-z`` side, and a
 visible target has ``cam_T_target[2, 3] > 0`` (in front of the camera) and
-``cam_T_target[2, 2] > 0`` (its z axis points away from the camera): :func:`sees_front`.  Robot noise is applied in the gripper frame (right of
-``base_T_gripper``), sensor noise in the camera frame (left of ``cam_T_target``), where PnP's
-errors live (depth along the camera z-axis).
+``cam_T_target[2, 2] > 0`` (its z axis points away from the camera): :func:`sees_front`.
+
+Robot noise is applied in the gripper frame (right of ``base_T_gripper``), sensor noise in the
+camera frame (left of ``cam_T_target``), where PnP's errors live (depth along the camera z-axis).
 """
 
 from __future__ import annotations
