@@ -271,6 +271,17 @@ def _stats(v: np.ndarray, percentiles=PERCENTILES) -> dict:
     return out
 
 
+#: Bins of the error histograms written with a sensitivity study (for the report's plots).
+HISTOGRAM_BINS = 30
+
+
+def _histogram(v: np.ndarray, bins: int = HISTOGRAM_BINS) -> dict:
+    """Counts of ``v`` in ``bins`` equal bins from 0 to its maximum (errors are >= 0)."""
+    top = float(np.max(v)) if len(v) and np.max(v) > 0 else 1.0
+    counts, edges = np.histogram(v, bins=bins, range=(0.0, top))
+    return {"edges": edges.tolist(), "counts": counts.tolist()}
+
+
 @dataclass
 class Prediction:
     """First-order covariance of the error of X (module docstring), rotation in rad, translation in m.
@@ -385,6 +396,7 @@ class SensitivityResult:
                                 f"per axis in the {fp} frame (parent frame of X)",
             "rotation_deg": _stats(self.rot_deg),
             "translation_mm": _stats(self.trans_mm),
+            "histogram": {"rotation_deg": _histogram(self.rot_deg), "translation_mm": _histogram(self.trans_mm)},
             "per_axis": {
                 "rotation_deg": {a: {"std": float(self.rot_axis_deg[:, k].std()),
                                      "median_abs": float(np.median(np.abs(self.rot_axis_deg[:, k]))),

@@ -18,7 +18,7 @@ from html import escape
 import numpy as np
 
 from .. import se3
-from . import svg
+from . import studies, svg
 
 __all__ = ["render_report", "write_report"]
 
@@ -36,6 +36,10 @@ svg .title{font-size:13px;font-weight:600}svg .tick{font-size:10px;fill:#444}svg
 svg .bar{fill:#4c78a8}svg .bar.rejected{fill:#bbb;stroke:#b42318;stroke-dasharray:2 2}svg .rms{stroke:#e45756;stroke-dasharray:4 3}
 svg .series{fill:none;stroke:#4c78a8;stroke-width:2}svg .path{fill:none;stroke-width:1;stroke-dasharray:3 3;opacity:.7}
 svg.scene{background:#fbfbfb;border:1px solid #eee}svg .label{font-size:10px;fill:#333}
+svg .bar.pos{fill:#4c78a8}svg .bar.neg{fill:#f58518}svg .bar.hist{fill:#72a0c8}
+.plots{display:flex;flex-wrap:wrap;gap:8px}h3{font-size:1em;margin:18px 0 4px}
+svg .path.board{stroke-dasharray:none;stroke-width:2;fill:#d9d9d9;fill-opacity:.5;opacity:1}
+svg .path.sight{stroke-dasharray:2 4;opacity:.45}
 """
 
 JS = """
@@ -152,6 +156,11 @@ def _uncertainty(data: dict) -> str:
     return "".join(parts)
 
 
+def _station_label(i) -> str:
+    """A station index (from 0, as stored) as a person reads it: counted from 1."""
+    return str(i + 1) if isinstance(i, int) and not isinstance(i, bool) else str(i)
+
+
 def _rejected(data: dict) -> tuple[list, str]:
     rej = data.get("rejected", data.get("outliers"))
     items = rej if isinstance(rej, list) else (rej or {}).get("stations", [])
@@ -162,32 +171,62 @@ def _rejected(data: dict) -> tuple[list, str]:
     n = len((rej or {}).get("inliers", [])) if isinstance(rej, dict) else 0
     head = f"<p>{len(items)} of {n} stations rejected.</p>" if n else ""
     if all(isinstance(r, dict) for r in items):
-        body = "".join(f"<tr><td class='num'>{escape(str(r.get('station', r.get('index', ''))))}</td>"
+        body = "".join(f"<tr><td class='num'>{escape(_station_label(r.get('station', r.get('index', ''))))}</td>"
                        f"<td>{escape(str(r.get('kind', '')))}</td><td>{escape(str(r.get('reason', '')))}</td></tr>"
                        for r in items)
-        table = f"<table><tr><th>station</th><th>kind</th><th>reason</th></tr>{body}</table>"
+        table = f"<table><tr><th>station (from 1)</th><th>kind</th><th>reason</th></tr>{body}</table>"
     else:
         table = _generic(items, key="rejected")
     return idx, f"<div id='rejected'>{head}{table}</div>"
 
 
+#: Colour of the planned poses in the 3D view.
+PLAN_COLOR = "#f58518"
+
+
+def _board(T: np.ndarray, L: float) -> np.ndarray:
+    """Outline ``(5, 3)`` of a board in the target's z = 0 plane (not to scale: 2L x 1.5L)."""
+    c = np.array([[0, 0, 0], [2 * L, 0, 0], [2 * L, 1.5 * L, 0], [0, 1.5 * L, 0], [0, 0, 0]], float)
+    return c @ T[:3, :3].T + T[:3, 3]
+
+
 def _scene(data: dict) -> tuple[str, dict] | tuple[None, None]:
+    """The 3D view: base, recorded gripper and camera frames, the target (with a board outline),
+    and the plan's chosen poses (orange path, labelled from 1) when the report has a plan."""
     smp = data.get("samples")
-    if not smp:
+    plan = studies.planned_poses(data)
+    if not smp and plan is None:
         return None, None
-    rows = np.asarray(smp["base_T_gripper"], float)
-    G = se3.make(se3.matrix_from_quat(rows[:, 3:]), rows[:, :3])
-    X, Z = np.array(data["X"]["matrix"], float), np.array(data["Z"]["matrix"], float)
     names = data.get("frame_names") or {}
 
     def nm(role):
         return names.get(role, role)
 
-    if data["setup"] == "eye_in_hand":
-        cams, targets = G @ X, [Z]
+    setup = data.get("setup", "eye_in_hand")
+    try:
+        X, Z = np.array(data["X"]["matrix"], float), np.array(data["Z"]["matrix"], float)
+    except (KeyError, TypeError, ValueError):
+        X = Z = None
+    if plan is not None and (X is None or Z is None):
+        X, Z, setup = plan["X"], plan["Z"], plan["setup"]
+    if smp:
+        rows = np.asarray(smp["base_T_gripper"], float)
+        G = se3.make(se3.matrix_from_quat(rows[:, 3:]), rows[:, :3])
     else:
+        G = np.zeros((0, 4, 4))
+    Gp = plan["G"] if plan is not None else np.zeros((0, 4, 4))
+    have_xz = X is not None and Z is not None
+    if have_xz and setup == "eye_in_hand":
+        cams, targets = G @ X, [Z]
+        cams_p = Gp @ X
+    elif have_xz:
         cams, targets = [X], G @ Z
-    pos = np.concatenate([G[:, :3, 3], np.asarray(cams)[:, :3, 3], np.asarray(targets)[:, :3, 3], np.zeros((1, 3))])
+        cams_p = [X]
+    else:
+        cams, targets, cams_p = np.zeros((0, 4, 4)), [], np.zeros((0, 4, 4))
+    targets_p = Gp @ Z if have_xz and setup != "eye_in_hand" else np.zeros((0, 4, 4))
+    pos = np.concatenate([G[:, :3, 3], Gp[:, :3, 3], np.asarray(cams).reshape(-1, 4, 4)[:, :3, 3],
+                          np.asarray(targets).reshape(-1, 4, 4)[:, :3, 3], np.zeros((1, 3))])
     L = 0.12 * max(float(np.ptp(pos, axis=0).max()), 0.05)
     step = max(1, len(G) // 40)
     frames = [(nm("base"), np.eye(4), L)]
@@ -195,18 +234,45 @@ def _scene(data: dict) -> tuple[str, dict] | tuple[None, None]:
     frames += [(nm("cam") if len(cams) == 1 else "", T, L if len(cams) == 1 else 0.5 * L) for T in cams[::step]]
     frames += [("", T, 0.35 * L) for T in G[::step]]
     if len(targets) > 1:
-        frames[1] = (nm("target") + " (station 0)", targets[0], 0.5 * L)
+        frames[1] = (nm("target") + " (station 1)", targets[0], 0.5 * L)
     if len(cams) > 1:
-        frames[1 + len(targets[::step])] = (nm("cam") + " (station 0)", cams[0], 0.5 * L)
+        frames[1 + len(targets[::step])] = (nm("cam") + " (station 1)", cams[0], 0.5 * L)
+    pstep = max(1, len(Gp) // 30)
+    if setup == "eye_in_hand":
+        frames += [(f"plan {k + 1}", T, 0.5 * L) for k, T in list(enumerate(cams_p))[::pstep]]
+    else:
+        frames += [(f"plan {k + 1}", T, 0.5 * L) for k, T in list(enumerate(targets_p))[::pstep]]
+        if len(Gp) and not len(cams):
+            frames += [(nm("cam"), X, L)]
+    frames += [("", T, 0.3 * L) for T in Gp[::pstep]]
     segs = svg.frame_segments(frames)
-    paths = [(G[:, :3, 3], "#555")]
+    paths = []
+    if len(G):
+        paths.append((G[:, :3, 3], "#555"))
+    if len(Gp):
+        paths.append((Gp[:, :3, 3], PLAN_COLOR))
+    boards = list(targets[:1]) if setup == "eye_in_hand" else list(targets[:1]) + list(targets_p[:1])
+    paths += [(_board(T, L), "#777", "board") for T in boards]
+    if setup == "eye_in_hand" and have_xz:
+        # lines of sight of the planned cameras to the target origin
+        paths += [(np.stack([T[:3, 3], Z[:3, 3]]), PLAN_COLOR, "sight") for T in cams_p[::pstep]]
     out = svg.scene_svg(segs, paths)
-    P = np.concatenate([np.array([s[0], s[1]]) for s in segs] + [G[:, :3, 3]])
+    P = np.concatenate([np.array([s[0], s[1]]) for s in segs] + [p[0] for p in paths])
     centre = 0.5 * (P.max(0) + P.min(0))
     radius = max(float(np.linalg.norm(P - centre, axis=1).max()), 1e-3)
-    info = {"segments": [[s[0], s[1]] for s in segs], "paths": [p.tolist() for p, _ in paths],
-            "centre": centre.tolist(), "scale": 0.45 * 480 / radius, "width": 640, "height": 480}
+    info = {"segments": [[s[0], s[1]] for s in segs], "paths": [p[0].tolist() for p in paths],
+            "centre": centre.tolist(), "scale": 0.45 * 480 / radius, "width": 640, "height": 480,
+            "planned": int(len(Gp))}
     return out, info
+
+
+def _study(key: str, sec) -> str:
+    """A known section as tables and plots (:mod:`handeye.report.studies`), anything else as tables."""
+    if key == "sensitivity" and studies.is_sensitivity(sec):
+        return studies.sensitivity_section(sec)
+    if key == "plan" and studies.is_plan(sec):
+        return studies.plan_section(sec)
+    return _generic(sec, key=key)
 
 
 def render_report(data: dict, *, title: str | None = None) -> str:
@@ -225,7 +291,7 @@ def render_report(data: dict, *, title: str | None = None) -> str:
                                                            for k, v in data["inputs"].items()) + "</p>")
     body += ["<h2 id='result'>Result</h2>", _pose_table(data), "<h2 id='uncertainty'>Uncertainty</h2>", _uncertainty(data)]
     body += ["<h2 id='residuals'>Per-station residuals</h2>",
-             f"<p class='muted'>{escape(res.get('definition', ''))}</p>",
+             f"<p class='muted'>{escape(res.get('definition', ''))} Stations are counted from 1.</p>",
              svg.bar_chart(res["rotation_deg"]["per_station"], title="rotation residual", unit="deg",
                            svg_id="residual-rot", highlight=rej_idx, rms=res["rotation_deg"]["rms"]),
              svg.bar_chart(res["translation_mm"]["per_station"], title="translation residual", unit="mm",
@@ -233,8 +299,12 @@ def render_report(data: dict, *, title: str | None = None) -> str:
     scene, info = _scene(data)
     body.append("<h2 id='frames'>Frames (3D)</h2>")
     if scene:
+        plan_note = (" The orange dashed line and frames are the plan's chosen poses (labelled in the order to "
+                     "visit, from 1), with their lines of sight to the target." if info.get("planned") else "")
         body.append("<p class='muted'>Orthographic view in the robot base frame; axes x red, y green, z blue; "
-                    "the dashed line is the gripper's path through the stations. Turn the view: "
+                    "the grey dashed line is the gripper's path through the recorded stations; the grey outline "
+                    "is the target board (not to scale), whose z axis points into the board, away from the camera."
+                    f"{plan_note} Turn the view: "
                     "azimuth <input id='azimuth' type='range' min='-180' max='180' value='-50'> elevation "
                     "<input id='elevation' type='range' min='-89' max='89' value='25'></p>" + scene)
         body.append(f"<script type='application/json' id='scene-data'>{json.dumps(info)}</script>")
@@ -248,7 +318,7 @@ def render_report(data: dict, *, title: str | None = None) -> str:
     for key, head in (("timesync", "Time alignment"), ("doctor", "Convention doctor"),
                       ("sensitivity", "Sensitivity"), ("plan", "Motion plan")):
         if key in data:
-            body += [f"<h2 id='{key}'>{head}</h2>", _generic(data[key], key=key)]
+            body += [f"<h2 id='{key}'>{head}</h2>", _study(key, data[key])]
     other = {k: v for k, v in data.items() if k not in KNOWN}
     if other:
         body += ["<h2 id='other'>Other sections</h2>", _generic(other, key="other")]

@@ -279,16 +279,45 @@ def calibrate_images(
     return result
 
 
+#: Colours (BGR) of the drawn target axes: x red, y green, z blue (the RViz convention).
+AXIS_BGR = ((0, 0, 230), (0, 170, 0), (230, 90, 0))
+
+
+def draw_target_axes(vis: np.ndarray, intr, cam_T_target: np.ndarray, length: float) -> bool:
+    """Draw the target frame's x, y, z axes (``length`` metres, labelled) into a BGR image in
+    place; False when the origin is not in front of the camera.  The z axis points into the
+    board, away from the camera (handeye's and OpenCV's target convention)."""
+    cv2 = _cv2()
+    T = np.asarray(cam_T_target, dtype=float)
+    P = np.vstack([np.zeros(3), length * np.eye(3)]) @ T[:3, :3].T + T[:3, 3]
+    if (P[:, 2] <= 1e-6).any():
+        return False
+    uv = intr.project(P)
+    if not np.isfinite(uv).all():
+        return False
+    o = tuple(int(round(c * 16)) for c in uv[0])
+    for k in range(3):
+        tip = tuple(int(round(c * 16)) for c in uv[k + 1])
+        cv2.line(vis, o, tip, AXIS_BGR[k], 2, cv2.LINE_AA, 4)
+        cv2.putText(vis, "xyz"[k], (int(round(uv[k + 1][0])) + 3, int(round(uv[k + 1][1])) - 3),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.5, AXIS_BGR[k], 1, cv2.LINE_AA)
+    return True
+
+
 def write_overlays(result: VisionCalibration, images, directory) -> list:
     """Write an overlay per image: detected points (green circles, the first one ringed in blue),
-    points reprojected through the refined X, Z and robot pose (red crosses), and the fit or the
-    rejection reason as text."""
+    points reprojected through the refined X, Z and robot pose (red crosses), the target frame's
+    axes at that pose (at the image's own PnP pose for a rejected image that has one;
+    :func:`draw_target_axes`), and the fit or the rejection reason as text."""
     cv2 = _cv2()
     out_dir = Path(directory)
     out_dir.mkdir(parents=True, exist_ok=True)
     fit = result.reprojection
     ok = [k for k, r in enumerate(result.images) if r.accepted]
     pred = fit.cam_T_target(result.base_T_gripper, result.setup) if fit is not None else None
+    pts = [r.detection.object_points for r in result.images if r.detection is not None]
+    axis_length = 0.5 * float(np.ptp(np.concatenate(pts)[:, :2], axis=0).min()) if pts else 0.05
+    axis_length = axis_length if axis_length > 0 else 0.05
     written = []
     for k, (r, im) in enumerate(zip(result.images, images)):
         g = read_gray(im) if isinstance(im, (str, Path)) else np.asarray(im)
@@ -306,8 +335,11 @@ def write_overlays(result: VisionCalibration, images, directory) -> list:
             uv = fit.intrinsics.project(r.detection.object_points @ T[:3, :3].T + T[:3, 3])
             for u, v in uv:
                 cv2.drawMarker(vis, (int(round(u)), int(round(v))), (0, 0, 255), cv2.MARKER_CROSS, 7, 1)
+            draw_target_axes(vis, fit.intrinsics, T, axis_length)
             text, colour = f"reprojection RMS {fit.rms_px[j]:.2f} px ({fit.rms_mm[j]:.2f} mm)", (0, 160, 0)
         else:
+            if r.pose is not None and result.intrinsics is not None:
+                draw_target_axes(vis, result.intrinsics, r.pose.cam_T_target, axis_length)
             text, colour = f"rejected: {r.reason}", (0, 0, 255)
         (tw, th), _ = cv2.getTextSize(text[:90], cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
         cv2.rectangle(vis, (4, 4), (12 + tw, 12 + th + 4), (255, 255, 255), -1)
