@@ -1,7 +1,8 @@
 """The ``handeye`` command: parses arguments, calls the library, formats output.
 
-Exit codes: 0 success, 1 the data or a file is bad (one line on stderr says what and where),
-2 the command line is wrong.
+Exit codes (docs/errors.md): 0 success, 1 the data or a file is bad (one line on stderr says
+what and where), 2 the command line is wrong, 70 internal error (a bug), 130 interrupted,
+141 output pipe closed.
 """
 
 from __future__ import annotations
@@ -109,8 +110,24 @@ def _add_calibrate(sub) -> None:
     v.add_argument("--overlays", metavar="DIR", help="write per-image overlays of detected and reprojected points")
     p.add_argument("--output", "-o", metavar="FILE", help="write the result to FILE (.yaml, .yml or .json)")
     _add_outputs(p)
+    f = p.add_argument_group("frame names of X (written in the result and every export)")
+    f.add_argument("--parent-frame", metavar="NAME", help="X's parent frame, e.g. tool0 (eye-in-hand) or base_link "
+                   "(eye-to-hand); from a bag: the --robot-frames frame")
+    f.add_argument("--child-frame", metavar="NAME", help="X's child frame: the frame the sensor poses are measured "
+                   "in, e.g. camera_optical; from a bag: the --sensor-frames parent")
+    _add_camera_frame(f)
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_run_calibrate)
+
+
+def _add_camera_frame(g) -> None:
+    g.add_argument("--camera-frame", metavar="NAME",
+                   help="export X to this camera frame instead of the measured one (e.g. camera_link when the "
+                        "driver publishes camera_link -> camera_optical): X is composed with the fixed transform, "
+                        "so the export publishes tool0 -> camera_link and the TF tree keeps one parent per frame")
+    g.add_argument("--camera-transform", metavar="x,y,z,qx,qy,qz,qw",
+                   help="the fixed camera_frame_T_<measured frame> (metres, quaternion scalar last); default: "
+                        "looked up in the bag's /tf_static")
 
 
 def _add_outputs(p) -> None:
@@ -157,9 +174,10 @@ def _run_calibrate(args) -> int:
         warnings.simplefilter("ignore")  # warnings are part of the result and printed below
         result = calibrate(G, C, setup=args.setup.replace("-", "_"), method=args.method, pairing=args.pairing,
                            **options)
+    extra = _frame_names(args, extra, args.setup.replace("-", "_"))
     data = result_dict(result, inputs=inputs, extra=extra)
-    written = write_outputs(data, output=args.output, report=args.report, exports=args.export,
-                             protect=list(inputs.values()))
+    data, tree = _camera_frame(args, data)
+    written = _write_outputs(data, args, tree, protect=list(inputs.values()))
     if not args.quiet:
         if "timesync" in extra:
             ts = extra["timesync"]
@@ -169,6 +187,70 @@ def _run_calibrate(args) -> int:
         for p in written:
             print(f"written: {p}")
     return 0
+
+
+def _frame_names(args, extra: dict, setup: str) -> dict:
+    """``extra`` with X's frame names from --parent-frame / --child-frame (checked as ROS names;
+    a name the bag already gives cannot be changed: that would only rename a frame)."""
+    from .errors import OptionError
+    from .io.frames import check_frame_name
+
+    names = dict(extra.get("frame_names") or {})
+    roles = {"--parent-frame": "gripper" if setup == "eye_in_hand" else "base", "--child-frame": "cam"}
+    for flag, value in (("--parent-frame", args.parent_frame), ("--child-frame", args.child_frame)):
+        if value is None:
+            continue
+        check_frame_name(value, flag)
+        role = roles[flag]
+        if names.get(role, value) != value:
+            raise OptionError(f"{flag} {value}: the bag names this frame {names[role]!r} (from --robot-frames/"
+                              "--sensor-frames); to export to another camera frame use --camera-frame")
+        names[role] = value
+    return {**extra, "frame_names": names} if names else extra
+
+
+def _camera_frame(args, data: dict):
+    """``data`` with the --camera-frame composition recorded, and the bag's TF tree (or None)."""
+    from .io.frames import parse_pose7, read_tf_tree, with_camera_frame
+
+    bag = getattr(args, "bag", None)
+    tf_exports = any(fmt in ("ros2-static", "launch", "urdf", "xacro") for fmt, _ in _export_specs(args))
+    tree = read_tf_tree(bag) if bag and (tf_exports or (args.camera_frame and not args.camera_transform)) else None
+    if args.camera_transform and not args.camera_frame:
+        raise HandEyeError("--camera-transform goes with --camera-frame NAME")
+    if args.camera_frame:
+        optical = data["X"]["child_frame"]
+        if args.camera_transform:
+            T, source = parse_pose7(args.camera_transform, "--camera-transform"), "--camera-transform"
+        elif tree is not None:
+            if optical == "cam":
+                raise HandEyeError("--camera-frame: name the measured camera frame (--child-frame, or the parent "
+                                   "of --sensor-frames) to look it up in the bag's /tf_static")
+            T, source = tree.static_transform(args.camera_frame, optical), f"/tf_static of {bag}"
+        else:
+            raise HandEyeError(f"--camera-frame {args.camera_frame}: give the fixed {args.camera_frame}_T_{optical} "
+                               "with --camera-transform x,y,z,qx,qy,qz,qw (or read it from --bag)")
+        data = with_camera_frame(data, args.camera_frame, T, source=source)
+    return data, tree
+
+
+def _export_specs(args) -> list:
+    from .io.stations import parse_exports
+
+    return parse_exports(getattr(args, "export", []) or [])
+
+
+def _write_outputs(data: dict, args, tree=None, *, protect, source=None) -> list:
+    """write_outputs with the TF check's warnings printed on stderr."""
+    from .io import write_outputs
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        written = write_outputs(data, output=args.output, report=getattr(args, "report", None),
+                                exports=getattr(args, "export", []), protect=protect, source=source, tf_tree=tree)
+    for w in caught:
+        print(f"handeye: warning: {w.message}", file=sys.stderr)
+    return written
 
 
 def _run_calibrate_images(args) -> int:
@@ -204,9 +286,9 @@ def _run_calibrate_images(args) -> int:
                                   refine_intrinsics=args.refine_intrinsics, overlays=args.overlays)
     inputs = {"robot": args.robot, "images": args.images,
               "intrinsics": args.intrinsics or "calibrated from the images"}
-    data = result_dict(result, inputs=inputs)
-    written = write_outputs(data, output=args.output, report=args.report, exports=args.export,
-                             protect=[args.robot])
+    data = result_dict(result, inputs=inputs, extra=_frame_names(args, {}, args.setup.replace("-", "_")))
+    data, tree = _camera_frame(args, data)
+    written = _write_outputs(data, args, tree, protect=[args.robot])
     if not args.quiet:
         print(result.summary())
         if args.overlays:
@@ -243,7 +325,7 @@ def _run_report(args) -> int:
             if not isinstance(section, dict):
                 raise HandEyeError(f"{path}: not a handeye {key} file (expected a mapping)")
             data[key] = section
-    write_outputs(data, report=args.output, protect=[args.result, args.sensitivity, args.plan])
+    write_outputs(data, report=args.output, protect=[args.result, args.sensitivity, args.plan], source=args.result)
     print(f"written: {args.output}")
     return 0
 
@@ -254,8 +336,26 @@ def _run_export(args) -> int:
 
     data = read_result(args.result)
     fmt = args.format or format_from_path(args.output)
-    write_export(data, args.output, fmt, which=args.which, parent=args.parent_frame, child=args.child_frame,
-                 protect=[args.result])
+    if args.camera_frame and args.which != "X":
+        raise HandEyeError("--camera-frame applies to X (the camera is X's child frame), not to --which Z")
+    args.export = [f"{fmt}:{args.output}"]
+    data, tree = _camera_frame(args, data)
+    for flag, value in (("--parent-frame", args.parent_frame), ("--child-frame", args.child_frame)):
+        if value is not None:
+            from .io.frames import check_frame_name
+
+            check_frame_name(value, flag)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        write_export(data, args.output, fmt, which=args.which, parent=args.parent_frame, child=args.child_frame,
+                     protect=[args.result, args.bag], source=args.result)
+        if tree is not None and fmt in ("ros2-static", "launch", "urdf", "xacro") and args.which == "X":
+            from .io.stations import tf_conflicts
+
+            for m in tf_conflicts(data, tree):
+                print(f"handeye: warning: {m}", file=sys.stderr)
+    for w in caught:
+        print(f"handeye: warning: {w.message}", file=sys.stderr)
     print(f"written: {args.output} ({fmt}, {args.which})")
     return 0
 
@@ -296,8 +396,9 @@ def _run_resolve(args) -> int:
                            **options)
     extra = {k: old[k] for k in ("frame_names", "timesync") if k in old}
     data = result_dict(result, inputs=inputs, extra=extra)
-    written = write_outputs(data, output=args.output, report=args.report, exports=args.export,
-                             protect=[args.result, args.add_robot, args.add_sensor])
+    if "camera_frame" in old:
+        data["camera_frame"] = old["camera_frame"]
+    written = _write_outputs(data, args, protect=[args.result, args.add_robot, args.add_sensor], source=args.result)
     if not args.quiet:
         print(result.summary())
         for p in written:
@@ -327,7 +428,11 @@ def _add_tools(sub) -> None:
     e.add_argument("--format", "-f", choices=FORMATS, help="default: from the output file name")
     e.add_argument("--which", choices=["X", "Z"], default="X", help="transform to export (default X)")
     e.add_argument("--parent-frame", metavar="NAME", help="parent frame name (default: from the result)")
-    e.add_argument("--child-frame", metavar="NAME", help="child frame name (default: from the result)")
+    e.add_argument("--child-frame", metavar="NAME", help="child frame name (default: from the result); a frame the "
+                   "result names cannot be renamed: use --camera-frame to export to another camera frame")
+    _add_camera_frame(e)
+    e.add_argument("--bag", metavar="BAG", help="the bag whose TF tree the export joins: the --camera-frame "
+                   "transform is read from its /tf_static, and a frame that would get two parents is warned about")
     e.set_defaults(func=_run_export)
 
     s = sub.add_parser("resolve", help="re-solve a saved result with another method or more stations")
@@ -466,16 +571,20 @@ def _geometry(args):
     return robot, sensor, X, Z
 
 
-def _write_data(path, data: dict, protect=()) -> None:
+def _write_data(path, data: dict, protect=(), *, outputs=None) -> None:
+    """A YAML/JSON report: written at once, or queued in ``outputs`` (:class:`handeye.io.atomic.Outputs`)."""
     from pathlib import Path
 
     from .errors import InputFileError
-    from .io import atomic_write
+    from .io.atomic import Outputs
     from .io.results import dump
 
     if Path(path).suffix.lower() not in (".yaml", ".yml", ".json"):
         raise InputFileError(path, "unknown report file type; use .yaml, .yml or .json")
-    atomic_write(path, dump(data, path), protect=protect)
+    out = outputs if outputs is not None else Outputs(protect=protect)
+    out.add(path, dump(data, path))
+    if outputs is None:
+        out.commit()
 
 
 def _add_sensitivity(sub) -> None:
@@ -505,7 +614,12 @@ def _run_sensitivity(args) -> int:
 
     from .sensitivity import SWEEPS, sensitivity, sweep
 
+    from .io.atomic import Outputs
+
     noise = _noise(args)
+    outputs = Outputs(protect=(args.robot, args.sensor, args.calibration))
+    if args.output:
+        outputs.check(args.output)
     sweeps = []
     for spec in args.sweep:
         kind, _, vals = spec.partition("=")
@@ -531,11 +645,12 @@ def _run_sensitivity(args) -> int:
         if args.plot:
             path = Path(args.plot)
             out = path.with_name(f"{path.stem}_{kind}{path.suffix}")
-            sw.plot(out)
+            outputs.add(out, sw.plot_bytes(path.suffix.lower().lstrip(".")))
             texts.append(f"plot written to {out}")
     if args.output:
-        _write_data(args.output, data, protect=(args.robot, args.sensor, args.calibration))
+        _write_data(args.output, data, outputs=outputs)
         texts.append(f"report written to {args.output}")
+    outputs.commit()                 # the plots and the report together, or nothing
     if not args.quiet:
         print("\n".join(texts))
     return 0
@@ -618,7 +733,13 @@ def _run_plan_evaluate(args) -> int:
 
 
 def _run_plan_choose(args, recorded=None) -> int:
-    from .plan import choose_poses, next_best_pose, write_robot_poses
+    from .io.atomic import Outputs
+    from .plan import choose_poses, next_best_pose, robot_poses_csv
+
+    outputs = Outputs(protect=(args.robot, args.sensor, args.calibration, args.candidates))
+    for path in (args.output, args.report):
+        if path:
+            outputs.check(path)         # a bad output path fails before the search, not after
 
     noise = _noise(args)
     setup = args.setup.replace("-", "_")
@@ -639,10 +760,10 @@ def _run_plan_choose(args, recorded=None) -> int:
     else:
         ch = next_best_pose(recorded, cand, X=X, Z=Z, noise=noise, setup=setup, bounds=bounds,
                             criterion=args.criterion, method=args.method, pairing=args.pairing)
-    protect = (args.robot, args.sensor, args.calibration, args.candidates)
-    write_robot_poses(args.output, ch.base_T_gripper, protect=protect)
+    outputs.add(args.output, robot_poses_csv(ch.base_T_gripper))
     if args.report:
-        _write_data(args.report, ch.to_dict(), protect=protect)
+        _write_data(args.report, ch.to_dict(), outputs=outputs)
+    outputs.commit()                 # the poses and the plan report together, or nothing
     print(ch.summary())
     print(f"chosen poses written to {args.output}")
     return 0
@@ -655,6 +776,8 @@ def _run_plan_next(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="handeye", description="Robot hand-eye calibration.")
+    parser.add_argument("--debug", action="store_true",
+                        help="print the traceback of an internal error (may be given anywhere on the line)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_calibrate(sub)
     _add_tools(sub)
@@ -665,17 +788,68 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    """Entry point of the ``handeye`` command; returns the exit code."""
-    args = build_parser().parse_args(argv)
+#: Exit codes (docs/errors.md).
+EXIT_OK, EXIT_DATA, EXIT_USAGE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_PIPE = 0, 1, 2, 70, 130, 141
+
+
+def _silence_stdout() -> None:
+    """After a closed pipe: point stdout at /dev/null so that the interpreter's final flush
+    does not raise a second BrokenPipeError."""
+    import os
+
     try:
-        return args.func(args)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``handeye`` command; returns the exit code.
+
+    0 success; 1 bad data, a bad file or an impossible request (:class:`HandEyeError`, one line on
+    stderr); 2 a wrong command line (argparse); 70 an internal error (a bug: one line asking for
+    a report, the traceback with ``--debug``); 130 interrupted (Ctrl-C); 141 the output pipe was
+    closed (``| head``: nothing more is printed).  See docs/errors.md.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cut = argv.index("--") if "--" in argv else len(argv)
+    debug = "--debug" in argv[:cut]
+    if debug:
+        argv = [a for k, a in enumerate(argv) if not (a == "--debug" and k < cut)]
+    try:
+        args = build_parser().parse_args(argv)
+        code = args.func(args)
+        sys.stdout.flush()              # a closed pipe shows here, not at interpreter exit
+        return code
     except HandEyeError as e:
         print(f"handeye: error: {e}", file=sys.stderr)
-        return 1
+        return EXIT_DATA
+    except KeyboardInterrupt:
+        print("handeye: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_PIPE
+    except MemoryError:
+        print("handeye: error: out of memory (the input is too large for this machine)", file=sys.stderr)
+        return EXIT_DATA
     except OSError as e:
-        print(f"handeye: error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
-        return 1
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"handeye: error: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_DATA
+    except SystemExit:
+        raise
+    except Exception as e:  # noqa: BLE001 - the last line of defence
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        msg = " ".join(str(e).split())[:300]
+        print(f"handeye: internal error ({type(e).__name__}: {msg}). This is a bug in handeye: please report it "
+              "with the command line and, if you can, the input files"
+              + ("." if debug else "; run again with --debug for the traceback."), file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -323,6 +323,14 @@ def calibrate(
             f"{len(G)} stations give at most one independent motion; Zhuang & Roth 1991, Theorem 1 "
             "needs two motions with non-parallel axes: record at least 3 stations", "too_few_motions")
     if isinstance(noise, dict):
+        import dataclasses
+
+        known = [f.name for f in dataclasses.fields(_refine.Noise)]
+        unknown = [str(k) for k in noise if k not in known]
+        if unknown:
+            from .errors import OptionError
+
+            raise OptionError(f"noise: unknown key(s) {', '.join(map(repr, unknown))}; known keys: {', '.join(known)}")
         noise = _refine.Noise(**noise)
     n = len(G)
     inl = np.ones(n, bool)

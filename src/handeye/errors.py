@@ -67,6 +67,11 @@ class SolverError(HandEyeError):
     """A solver's own documented restriction was violated, or it could not produce a rotation."""
 
 
+class OptionError(HandEyeError):
+    """An argument or option has a value handeye does not know: an unknown method, an unknown
+    noise key, an invalid frame name...  The message names the option and the accepted values."""
+
+
 class InputFileError(HandEyeError):
     """A file could not be read as poses; names the file and, where known, the line."""
 
@@ -82,3 +87,7 @@ class HandEyeWarning(UserWarning):
 
 class NearDegenerateWarning(HandEyeWarning):
     """The motions determine X, but poorly: noise is strongly amplified."""
+
+
+class FrameWarning(HandEyeWarning):
+    """An export would break the TF tree it is published into (e.g. a frame with two parents)."""

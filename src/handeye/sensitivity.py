@@ -789,16 +789,25 @@ class Sweep:
         return "\n".join(lines)
 
     def plot(self, path) -> None:
-        """Save a two-panel plot (rotation, translation error) as PNG or SVG (by extension).
+        """Save a two-panel plot (rotation, translation error) as PNG or SVG (by extension),
+        atomically (:func:`handeye.io.atomic_write`).
 
         Needs matplotlib (``pip install handeye[plot]``); imported only here.
         """
         from pathlib import Path
 
+        from .io.atomic import atomic_write
+
         path = Path(path)
         fmt = path.suffix.lower().lstrip(".")
         if fmt not in ("png", "svg"):
             raise HandEyeError(f"{path}: plot files must end in .png or .svg")
+        atomic_write(path, self.plot_bytes(fmt))
+
+    def plot_bytes(self, fmt: str = "png") -> bytes:
+        """The plot of :meth:`plot` as PNG or SVG bytes (to write with other outputs at once)."""
+        if fmt not in ("png", "svg"):
+            raise HandEyeError(f"plot format {fmt!r}: use png or svg")
         try:
             import matplotlib
 
@@ -825,31 +834,7 @@ class Sweep:
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=90)
         plt.close(fig)
-        _atomic_bytes(path, buf.getvalue())
-
-
-def _atomic_bytes(path, data: bytes) -> None:
-    """Binary sibling of :func:`handeye.io.atomic_write` (temporary file, then rename)."""
-    import os
-    import tempfile
-    from pathlib import Path
-
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise HandEyeError(f"{path}: output directory {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a plot is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        return buf.getvalue()
 
 
 def sweep(

@@ -81,6 +81,11 @@ def _open(path: Path):
         raise InputFileError(path, "reading bags needs the optional 'rosbags' package: pip install 'handeye[ros]'") from None
     if not path.exists():
         raise InputFileError(path, "no such bag (a ROS 1 .bag file or a ROS 2 bag directory)")
+    meta = path / "metadata.yaml"
+    if path.is_dir() and meta.is_file():            # rosbags expands YAML aliases: refuse them first
+        from ._yaml import load
+
+        load(meta.read_text(errors="replace"), meta)
     store = get_typestore(Stores.ROS2_HUMBLE if path.is_dir() or path.suffix == ".mcap" else Stores.ROS1_NOETIC)
     return AnyReader([path], default_typestore=store)
 

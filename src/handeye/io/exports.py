@@ -20,13 +20,22 @@ URDF angles: ``rpy`` are fixed-axis roll, pitch, yaw, ``R = Rz(yaw) Ry(pitch) Rx
 (the URDF specification), which is scipy's extrinsic ``"xyz"`` Euler sequence.
 
 The transform exported is X by default (``which="Z"`` for Z).  Frame names come from the
-arguments, else the result's ``frame_names`` (e.g. the TF frames a bag was read with), else
-the role names (``gripper``, ``cam``...).
+result's ``frame_names`` (the TF frames a bag was read with, or ``--parent-frame`` /
+``--child-frame`` at calibration), else the arguments, else the role names (``gripper``,
+``cam``...).  A frame the result names is never renamed by an argument: with a ``camera_frame``
+section (or ``camera_frame=`` here) X is composed with the fixed camera transform and exported
+as ``tool0 -> camera_link``; any other new name is refused.
+
+Security: frame names must be ROS names (``handeye.io.frames``), and every value is also quoted
+for the target language (``shlex`` for the shell script, Python literals for the launch file,
+XML attribute escaping and xacro's ``$$`` for URDF/xacro, YAML double-quoted strings for
+OpenCV), so that no result file can make an export run code.
 """
 
 from __future__ import annotations
 
 import ast
+import json
 import re
 import shlex
 import warnings
@@ -36,8 +45,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .. import se3
-from ..errors import HandEyeError, InputFileError
-from .results import atomic_write, dump
+from ..errors import HandEyeError, InputFileError, OptionError
+from .atomic import atomic_write
+from .frames import check_frame_name, frames_of, named_roles, with_camera_frame
+from .results import dump
 
 FORMATS = ("yaml", "json", "ros2-static", "launch", "urdf", "xacro", "matrix", "opencv")
 _SUFFIX = {".json": "json", ".yaml": "yaml", ".yml": "yaml", ".sh": "ros2-static", ".py": "launch",
@@ -68,30 +79,80 @@ def matrix_from_rpy(rpy) -> np.ndarray:
     return Rotation.from_euler("xyz", np.asarray(rpy, float)).as_matrix()
 
 
-def _pick(data: dict, which: str, parent: str | None, child: str | None):
+def _pick(data: dict, which: str, parent: str | None, child: str | None, source: str):
+    """The transform to export and its frames, after the camera-frame composition and the
+    frame-name checks.  Returns ``(T, parent, child, role)``."""
     if which not in ("X", "Z"):
         raise HandEyeError(f"which must be 'X' or 'Z', got {which!r}")
     sec = data[which]
-    names = data.get("frame_names") or {}
-    p = parent or names.get(sec["parent_frame"], sec["parent_frame"])
-    c = child or names.get(sec["child_frame"], sec["child_frame"])
-    T = se3.check_poses(np.array(sec["matrix"], dtype=float), which)
-    return T, p, c, sec["name"]
+    p0, c0 = frames_of(data, which)
+    check_frame_name(p0, f"{source}: {which} parent frame")
+    check_frame_name(c0, f"{source}: {which} child frame")
+    T = np.array(sec["matrix"], dtype=float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise HandEyeError(f"{source}: {which}.matrix is not a finite 4x4 matrix")
+    T = se3.check_poses(T, which)
+    role = sec.get("roles") or sec["name"]
+    named_p, named_c = named_roles(data, which)
+    cam = data.get("camera_frame") if which == "X" else None
+    if cam is not None:
+        check_frame_name(cam["name"], f"{source}: camera_frame.name")
+        if child is None or child == cam["name"]:
+            T = T @ se3.inv(se3.check_poses(np.array(cam["matrix"], dtype=float), "camera_frame"))
+            c0, named_c = cam["name"], True
+        elif child == c0:
+            pass                                  # the optical frame itself, asked for by name
+    if parent is not None:
+        check_frame_name(parent, "parent frame (--parent-frame)")
+        if named_p and parent != p0:
+            raise OptionError(
+                f"parent frame {parent!r}: {which}'s parent frame is {p0!r} ({source}); exporting {which} under "
+                f"another parent name would publish a wrong transform. Export {p0!r} and compose it with "
+                f"{parent}_T_{p0} in your TF tree")
+        p0 = parent
+    if child is not None:
+        check_frame_name(child, "child frame (--child-frame)")
+        if named_c and child != c0:
+            hint = (f"give the camera frame with its fixed transform (camera_frame={child!r}, or --camera-frame "
+                    f"{child} with --camera-transform or --bag) to publish {p0} -> {child}" if which == "X" else
+                    f"compose it with {c0}_T_{child} in your TF tree")
+            raise OptionError(
+                f"child frame {child!r}: {which} maps {c0!r} into {p0!r} ({source}); exporting it as {child!r} would "
+                f"only rename the frame and publish a wrong transform; {hint}")
+        c0 = child
+    return T, p0, c0, role
 
 
 def _f(v: float) -> str:
     return repr(float(v))
 
 
+def _text(s) -> str:
+    """A value made safe for a one-line comment: control characters shown escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(s))
+
+
+def _xml(v, *, xacro: bool = False) -> str:
+    """An XML attribute value, escaped (and ``$`` doubled for xacro, which evaluates ``${...}``)."""
+    from xml.sax.saxutils import escape
+
+    v = escape(str(v), {'"': "&quot;", "'": "&apos;", "\n": "&#10;", "\r": "&#13;", "\t": "&#9;"})
+    return v.replace("$", "$$") if xacro else v
+
+
 def _header(prefix: str, data: dict, which: str, parent: str, child: str, role: str, quat: str) -> str:
-    lines = [f"handeye calibration result: {which} = {role} ({data.get('setup', '').replace('_', '-')}, "
-             f"method {data.get('method', '?')})",
+    setup = str(data.get("setup", "")).replace("_", "-")
+    lines = [f"handeye calibration result: {which} = {role} ({setup}, method {data.get('method', '?')})",
              f"parent_frame: {parent}",
              f"child_frame: {child}",
              f"direction: {parent}_T_{child} maps {child} coordinates into {parent}: p_{parent} = T @ p_{child}",
              "units: translation metres, angles radians",
              f"quaternion_order: {quat}"]
-    return "".join(f"{prefix}{l}\n" for l in lines)
+    cam = data.get("camera_frame") if which == "X" else None
+    if cam is not None and child == cam.get("name"):
+        lines.append(f"composed: {parent}_T_{child} = X @ inv({cam.get('transform', 'camera_frame')}) "
+                     f"(fixed camera transform from {cam.get('source', 'given')})")
+    return "".join(f"{prefix}{_text(l)}\n" for l in lines)
 
 
 def _static_args(T, parent, child) -> list:
@@ -101,17 +162,32 @@ def _static_args(T, parent, child) -> list:
     out = []
     for k, v in vals.items():
         out += [k, _f(v)]
-    return out + ["--frame-id", parent, "--child-frame-id", child]
+    return out + ["--frame-id", str(parent), "--child-frame-id", str(child)]
 
 
 def export_text(data: dict, fmt: str, *, which: str = "X", parent: str | None = None, child: str | None = None,
-                path=None) -> str:
-    """The text of an export of the result dict ``data`` (:func:`handeye.io.read_result`)."""
+                path=None, source=None, camera_frame: str | None = None, camera_T_optical=None) -> str:
+    """The text of an export of the result dict ``data`` (:func:`handeye.io.read_result`).
+
+    Frame names must be ROS names (:func:`handeye.io.frames.check_frame_name`), and every value
+    is quoted for the target language anyway (shell, Python, XML, YAML).  ``parent`` / ``child``
+    name frames the result leaves unnamed (the role names ``gripper``, ``cam``...); a frame the
+    result names cannot be renamed (that would publish a wrong transform).  With the
+    ``camera_frame`` section of ``data`` (:func:`handeye.io.frames.with_camera_frame`), or
+    ``camera_frame`` and ``camera_T_optical`` given here, X is exported as
+    ``parent -> camera_frame`` (``X @ inv(camera_T_optical)``).  ``source`` names where ``data``
+    came from in error messages.
+    """
     if fmt in ("yaml", "json"):
         return dump(data, f"x.{fmt}")
     if fmt not in FORMATS:
         raise HandEyeError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
-    T, p, c, role = _pick(data, which, parent, child)
+    if (camera_frame is None) != (camera_T_optical is None):
+        raise OptionError("give camera_frame and camera_T_optical together")
+    if camera_frame is not None:
+        data = with_camera_frame(data, camera_frame, camera_T_optical)
+    source = str(source or "the result")
+    T, p, c, role = _pick(data, which, parent, child, source)
     t, R = T[:3, 3], T[:3, :3]
     xyz = " ".join(_f(v) for v in t)
     rpy = " ".join(_f(v) for v in rpy_from_matrix(R))
@@ -130,14 +206,17 @@ def export_text(data: dict, fmt: str, *, which: str = "X", parent: str | None = 
                 f"            arguments=[\n                {args}\n            ],\n        ),\n    ])\n")
     if fmt in ("urdf", "xacro"):
         quat = "none (URDF rpy: fixed-axis roll, pitch, yaw in radians, R = Rz(yaw) Ry(pitch) Rx(roll))"
-        head = "<?xml version=\"1.0\"?>\n<!--\n" + _header("  ", data, which, p, c, role, quat).replace("--", "- -") + "-->\n"
+        head = ("<?xml version=\"1.0\"?>\n<!--\n"
+                + re.sub("-(?=-)", "- ", _header("  ", data, which, p, c, role, quat)).replace("-\n", "- \n") + "-->\n")
         if fmt == "urdf":
             return (head + "<robot name=\"handeye_calibration\">\n"
-                    f"  <link name=\"{p}\"/>\n  <link name=\"{c}\"/>\n"
-                    f"  <joint name=\"{joint}\" type=\"fixed\">\n    <parent link=\"{p}\"/>\n    <child link=\"{c}\"/>\n"
+                    f"  <link name=\"{_xml(p)}\"/>\n  <link name=\"{_xml(c)}\"/>\n"
+                    f"  <joint name=\"{_xml(joint)}\" type=\"fixed\">\n    <parent link=\"{_xml(p)}\"/>\n"
+                    f"    <child link=\"{_xml(c)}\"/>\n"
                     f"    <origin xyz=\"{xyz}\" rpy=\"{rpy}\"/>\n  </joint>\n</robot>\n")
         return (head + "<robot xmlns:xacro=\"http://www.ros.org/wiki/xacro\">\n"
-                f"  <xacro:macro name=\"handeye_calibration\" params=\"parent:={p} child:={c}\">\n"
+                f"  <xacro:macro name=\"handeye_calibration\" params=\"parent:={_xml(p, xacro=True)} "
+                f"child:={_xml(c, xacro=True)}\">\n"
                 "    <joint name=\"${parent}_to_${child}\" type=\"fixed\">\n"
                 "      <parent link=\"${parent}\"/>\n      <child link=\"${child}\"/>\n"
                 f"      <origin xyz=\"{xyz}\" rpy=\"{rpy}\"/>\n    </joint>\n  </xacro:macro>\n</robot>\n")
@@ -145,23 +224,32 @@ def export_text(data: dict, fmt: str, *, which: str = "X", parent: str | None = 
         body = "\n".join(" ".join(f"{v: .17g}" for v in row) for row in T)
         return _header("# ", data, which, p, c, role, "none (4x4 homogeneous matrix, row-major)") + body + "\n"
     # opencv
+
     def mat(name, M):
         M = np.atleast_2d(M)
         vals = ", ".join(_f(v) for v in M.ravel())
         return (f"{name}: !!opencv-matrix\n   rows: {M.shape[0]}\n   cols: {M.shape[1]}\n   dt: d\n"
                 f"   data: [ {vals} ]\n")
+
+    def ystr(v):
+        return json.dumps(str(v))          # a YAML double-quoted scalar, every character escaped
+
     q = Rotation.from_matrix(R).as_quat(canonical=True)
     return ("%YAML:1.0\n---\n" + _header("# ", data, which, p, c, role, "x, y, z, w (scalar last) in quaternion_xyzw")
-            + f"parent_frame: \"{p}\"\nchild_frame: \"{c}\"\n"
-            + f"direction: \"{p}_T_{c}: p_{p} = T * p_{c}\"\nunits: \"m\"\n"
+            + f"parent_frame: {ystr(p)}\nchild_frame: {ystr(c)}\n"
+            + f"direction: {ystr(f'{p}_T_{c}: p_{p} = T * p_{c}')}\nunits: \"m\"\n"
             + mat("transform", T) + mat("R", R) + mat("t", t.reshape(3, 1)) + mat("quaternion_xyzw", q.reshape(1, 4)))
 
 
 def write_export(data: dict, path, fmt: str | None = None, *, which: str = "X", parent: str | None = None,
-                 child: str | None = None, protect=()) -> None:
-    """Write an export atomically; ``fmt`` defaults to :func:`format_from_path`."""
+                 child: str | None = None, protect=(), source=None, camera_frame: str | None = None,
+                 camera_T_optical=None) -> None:
+    """Write an export atomically (the ``.sh`` export executable); ``fmt`` defaults to
+    :func:`format_from_path`; the keywords are those of :func:`export_text`."""
     fmt = fmt or format_from_path(path)
-    atomic_write(path, export_text(data, fmt, which=which, parent=parent, child=child), protect=protect)
+    atomic_write(path, export_text(data, fmt, which=which, parent=parent, child=child, source=source,
+                                   camera_frame=camera_frame, camera_T_optical=camera_T_optical),
+                 protect=protect, executable=fmt == "ros2-static")
 
 
 def _header_frames(text: str, path) -> tuple[str, str]:

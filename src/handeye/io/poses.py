@@ -126,9 +126,11 @@ def load_structured(path: Path):
     try:
         if path.suffix.lower() == ".json":
             return json.loads(text)
-        import yaml
+        from ._yaml import load
 
-        return yaml.safe_load(text)
+        return load(text, path)
+    except InputFileError:
+        raise
     except Exception as e:  # the parsers' messages carry line numbers
         raise InputFileError(path, f"cannot parse: {e}") from None
 

@@ -1,51 +1,27 @@
-"""Writing result files (YAML or JSON), atomically, never over an input."""
+"""Result files (YAML or JSON): written atomically and never over an input; read back through
+one schema (:func:`check_result`), so that every command given a result file (``report``,
+``resolve``, ``export``, ``sensitivity --calibration``...) either gets a complete, well-typed,
+finite result or one :class:`~handeye.errors.InputFileError` naming the file and the field.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import os
-import tempfile
+import math
 from pathlib import Path
 
 import numpy as np
 
 from .. import se3
 from ..errors import InputFileError
+from .atomic import Outputs, atomic_write  # noqa: F401  (atomic_write: public re-export)
 from .poses import load_structured
 
 
 def check_not_input(path, protect=()) -> None:
     """Raise if ``path`` is one of the input files in ``protect``."""
-    path = Path(path)
-    for p in protect:
-        if p is not None and Path(p).exists() and path.exists() and os.path.samefile(p, path):
-            raise InputFileError(path, "refusing to overwrite an input file; choose another output path")
-
-
-def atomic_write(path, text: str, *, protect=()) -> None:
-    """Write ``text`` to ``path`` via a temporary file and rename: no partial file on failure.
-
-    Refuses to write over any path in ``protect`` (the input files).
-    """
-    path = Path(path)
-    check_not_input(path, protect)
-    if path.is_dir():
-        raise InputFileError(path, "is a directory; give a file name for the output")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.exists():
-        raise InputFileError(path, f"output directory {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)      # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    Outputs(protect=protect).check_again(Path(path))
 
 
 def dump(data: dict, path) -> str:
@@ -62,11 +38,28 @@ def dump(data: dict, path) -> str:
 
 def result_dict(result, *, inputs: dict | None = None, extra: dict | None = None) -> dict:
     """``result.to_dict()`` with the input file names and extra sections (``frame_names``,
-    ``timesync``, ``doctor``...) added."""
+    ``timesync``, ``doctor``...) added.
+
+    With ``frame_names`` (role -> real frame, e.g. ``{"gripper": "tool0", "cam": "camera_optical"}``,
+    from a bag's TF frames or ``--parent-frame`` / ``--child-frame``) the X and Z blocks name
+    the real frames (``name: tool0_T_camera_optical``); ``roles`` keeps the role names.
+    """
     data = result.to_dict()
     if inputs:
         data["inputs"] = {k: str(v) for k, v in inputs.items()}
     data.update(extra or {})
+    names = data.get("frame_names") or {}
+    if names:
+        from .frames import check_frame_name
+
+        for role, frame in names.items():
+            check_frame_name(frame, f"frame_names.{role}")
+        for key in ("X", "Z"):
+            sec = data[key]
+            p, c = sec["parent_frame"], sec["child_frame"]
+            rp, rc = names.get(p, p), names.get(c, c)
+            data[key] = {"name": f"{rp}_T_{rc}", "parent_frame": rp, "child_frame": rc, "roles": f"{p}_T_{c}",
+                         **{k: v for k, v in sec.items() if k not in ("name", "parent_frame", "child_frame")}}
     return data
 
 
@@ -85,18 +78,344 @@ def write_result(result, path, *, inputs: dict | None = None, extra: dict | None
     atomic_write(path, dump(data, path), protect=(inputs or {}).values())
 
 
+# ---- the schema of a result file ------------------------------------------------------------------
+
+class _Bad(Exception):
+    def __init__(self, field: str, message: str):
+        self.field, self.message = field, message
+        super().__init__(f"{field}: {message}")
+
+
+def _kind(v) -> str:
+    return "null" if v is None else {"str": "a string", "bool": "a boolean", "int": "an integer", "float": "a number",
+                                     "list": "a list", "dict": "a mapping"}.get(type(v).__name__, type(v).__name__)
+
+
+def _num(v, f: str, *, lo: float | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise _Bad(f, f"expected a number, got {_kind(v)}")
+    try:
+        x = float(v)
+    except OverflowError:
+        raise _Bad(f, "number too large") from None
+    if not math.isfinite(x):
+        raise _Bad(f, f"{x} is not a finite number")
+    if lo is not None and x < lo:
+        raise _Bad(f, f"{x:g} is below {lo:g}")
+    return x
+
+
+def _int(v, f: str, *, lo: int = 0) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise _Bad(f, f"expected an integer, got {_kind(v)}")
+    if v < lo or v > 10**12:
+        raise _Bad(f, f"{v} is out of range")
+    return v
+
+
+def _str(v, f: str, *, max_len: int = 100_000) -> str:
+    if not isinstance(v, str):
+        raise _Bad(f, f"expected a string, got {_kind(v)}")
+    if len(v) > max_len:
+        raise _Bad(f, f"string of {len(v)} characters (at most {max_len})")
+    return v
+
+
+def _map(v, f: str) -> dict:
+    if not isinstance(v, dict):
+        raise _Bad(f, f"expected a mapping, got {_kind(v)}")
+    return v
+
+
+def _need(d: dict, key: str, f: str):
+    if key not in d:
+        raise _Bad(f"{f}.{key}" if f else key, "missing")
+    return d[key]
+
+
+def _nums(v, f: str, n: int | None = None, *, lo: float | None = None) -> list:
+    if not isinstance(v, list):
+        raise _Bad(f, f"expected a list of numbers, got {_kind(v)}")
+    if n is not None and len(v) != n:
+        raise _Bad(f, f"expected {n} numbers, got {len(v)}")
+    if all(type(x) in (int, float) for x in v):        # fast path (bool is not int here)
+        try:
+            a = np.array(v, dtype=float)
+            if np.isfinite(a).all() and (lo is None or (a >= lo).all()):
+                return v
+        except OverflowError:
+            pass
+    return [_num(x, f"{f}[{k}]", lo=lo) for k, x in enumerate(v)]
+
+
+def _matrix(v, f: str, rows: int, cols: int) -> np.ndarray:
+    if not isinstance(v, list) or len(v) != rows:
+        raise _Bad(f, f"expected {rows} rows of {cols} numbers")
+    return np.array([_nums(r, f"{f}[{k}]", cols) for k, r in enumerate(v)])
+
+
+def _frame(v, f: str) -> str:
+    from .frames import frame_name_problem
+
+    why = frame_name_problem(v)
+    if why:
+        raise _Bad(f, f"{v!r} is not a valid ROS frame name ({why})" if isinstance(v, str) else why)
+    return v
+
+
+def _pose(data: dict, key: str) -> dict:
+    from ..errors import PoseError
+    from ..result import describe_pose
+
+    sec = _map(_need(data, key, ""), key)
+    M = _matrix(_need(sec, "matrix", key), f"{key}.matrix", 4, 4)
+    try:
+        M = se3.check_poses(M, key)
+    except PoseError as e:
+        raise _Bad(f"{key}.matrix", e.defect) from None
+    parent = _frame(_need(sec, "parent_frame", key), f"{key}.parent_frame")
+    child = _frame(_need(sec, "child_frame", key), f"{key}.child_frame")
+    if "name" in sec:
+        _str(sec["name"], f"{key}.name", max_len=600)
+    for k in ("roles",):
+        if k in sec:
+            _str(sec[k], f"{key}.{k}", max_len=600)
+    # the matrix is the transform: the derived fields are recomputed from it, never trusted
+    return {**sec, "name": sec.get("name", f"{parent}_T_{child}"), **describe_pose(M)}
+
+
+def _residual_block(res: dict, key: str, n: int | None) -> dict:
+    f = f"residuals.{key}"
+    blk = _map(_need(res, key, "residuals"), f)
+    out = dict(blk)
+    out["per_station"] = _nums(_need(blk, "per_station", f), f"{f}.per_station", n, lo=0.0)
+    if not out["per_station"]:
+        raise _Bad(f"{f}.per_station", "empty")
+    for k in ("rms", "max"):
+        out[k] = _num(_need(blk, k, f), f"{f}.{k}", lo=0.0)
+    return out
+
+
+def _diagnostics(v) -> dict:
+    from ..diagnostics import MotionDiagnostics
+
+    d = _map(v, "diagnostics")
+    for fl in dataclasses.fields(MotionDiagnostics):
+        f = f"diagnostics.{fl.name}"
+        required = fl.default is dataclasses.MISSING and fl.default_factory is dataclasses.MISSING
+        if fl.name not in d:
+            if required:
+                raise _Bad(f, "missing")
+            continue
+        val, typ = d[fl.name], str(fl.type).replace(" ", "")
+        if typ == "int":
+            _int(val, f)
+        elif typ == "float":
+            _num(val, f)
+        elif typ in ("float|None", "Optional[float]"):
+            if val is not None:
+                _num(val, f)
+        elif typ == "list":
+            if not isinstance(val, list):
+                raise _Bad(f, f"expected a list, got {_kind(val)}")
+            if fl.name == "warnings":
+                for k, w in enumerate(val):
+                    _str(w, f"{f}[{k}]")
+            else:
+                _nums(val, f)
+        elif typ == "bool" and not isinstance(val, bool):
+            raise _Bad(f, f"expected a boolean, got {_kind(val)}")
+    return d
+
+
+def _samples(v, n: int | None) -> dict:
+    smp = _map(v, "samples")
+    units = smp.get("units", "m")
+    if units != "m":
+        raise _Bad("samples.units", f"{units!r}; expected 'm'")
+    rows = {}
+    for k in ("base_T_gripper", "cam_T_target"):
+        f = f"samples.{k}"
+        r = _need(smp, k, "samples")
+        if not isinstance(r, list) or not r:
+            raise _Bad(f, f"expected a non-empty list of rows x, y, z, qx, qy, qz, qw, got {_kind(r)}")
+        if n is not None and len(r) != n:
+            raise _Bad(f, f"{len(r)} rows for n_stations = {n}")
+        a = None
+        if all(isinstance(row, list) and len(row) == 7 and
+               all(type(x) in (int, float) for x in row) for row in r):
+            try:
+                a = np.array(r, dtype=float)
+            except OverflowError:
+                a = None
+        if a is None or not np.isfinite(a).all():       # find and name the bad entry
+            for i, row in enumerate(r):
+                if not isinstance(row, list) or len(row) != 7:
+                    raise _Bad(f"{f}[{i}]", "expected a row of 7 numbers x, y, z, qx, qy, qz, qw")
+                _nums(row, f"{f}[{i}]", 7)
+            raise _Bad(f, "not rows of 7 finite numbers")  # pragma: no cover - found above
+        qn = np.linalg.norm(a[:, 3:], axis=1)
+        bad = np.abs(qn - 1) > 1e-6
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise _Bad(f"{f}[{i}]", f"quaternion norm {qn[i]:.6g}, not 1")
+        rows[k] = a
+    if len(rows["base_T_gripper"]) != len(rows["cam_T_target"]):
+        raise _Bad("samples", f"{len(rows['base_T_gripper'])} robot rows but {len(rows['cam_T_target'])} sensor rows")
+    return smp
+
+
+def _uncertainty(v) -> dict:
+    u = _map(v, "uncertainty")
+    for key in ("X", "Z"):
+        if key not in u:
+            continue
+        f = f"uncertainty.{key}"
+        b = _map(u[key], f)
+        _matrix(_need(b, "covariance", f), f"{f}.covariance", 6, 6)
+        _nums(_need(b, "std_rotation_deg", f), f"{f}.std_rotation_deg", 3, lo=0.0)
+        _nums(_need(b, "std_translation_mm", f), f"{f}.std_translation_mm", 3, lo=0.0)
+        _matrix(_need(b, "interval_rotation_deg", f), f"{f}.interval_rotation_deg", 3, 2)
+        _matrix(_need(b, "interval_translation_m", f), f"{f}.interval_translation_m", 3, 2)
+        _num(_need(b, "bound_rotation_deg", f), f"{f}.bound_rotation_deg", lo=0.0)
+        _num(_need(b, "bound_translation_mm", f), f"{f}.bound_translation_mm", lo=0.0)
+        lvl = _num(b.get("level", 0.95), f"{f}.level")
+        if not 0 < lvl < 1:
+            raise _Bad(f"{f}.level", f"{lvl} is not in (0, 1)")
+        for k in ("covariance_order", "covariance_convention"):
+            if k in b:
+                _str(b[k], f"{f}.{k}", max_len=1000)
+    if u.get("noise_model") is not None:
+        _map(u["noise_model"], "uncertainty.noise_model")
+    if "noise_level" in u:
+        _str(u["noise_level"], "uncertainty.noise_level", max_len=1000)
+    return u
+
+
+def _outliers(v, n: int | None) -> dict:
+    o = _map(v, "outliers")
+    if "inliers" in o:
+        inl = o["inliers"]
+        if not isinstance(inl, list) or not all(isinstance(b, bool) for b in inl):
+            raise _Bad("outliers.inliers", "expected a list of true/false")
+        if n is not None and len(inl) != n:
+            raise _Bad("outliers.inliers", f"{len(inl)} entries for n_stations = {n}")
+    if "n_rejected" in o:
+        _int(o["n_rejected"], "outliers.n_rejected")
+    st = o.get("stations", [])
+    if not isinstance(st, list):
+        raise _Bad("outliers.stations", f"expected a list, got {_kind(st)}")
+    for k, r in enumerate(st):
+        f = f"outliers.stations[{k}]"
+        r = _map(r, f)
+        _int(_need(r, "station", f), f"{f}.station")
+        for key in ("kind", "reason"):
+            if key in r:
+                _str(r[key], f"{f}.{key}", max_len=10_000)
+    return o
+
+
+def _method(v) -> str:
+    from .. import solvers
+
+    m = _str(v, "method", max_len=200)
+    base = m.split(" + ")[0].strip()
+    if base not in solvers.names():
+        raise _Bad("method", f"unknown method {m!r}; known methods: {', '.join(solvers.names())}")
+    return m
+
+
+def check_result(data, path="<result>") -> dict:
+    """Validate a result dict against the one result-file schema; returns it normalized.
+
+    Required: ``handeye_result``, ``setup`` (``eye_in_hand`` / ``eye_to_hand``), ``method`` (a
+    registered solver, optionally ``"<name> + ..."``), ``n_stations``, ``n_motions``, ``X`` and
+    ``Z`` (a finite rigid 4x4 ``matrix``, ROS frame names), ``residuals`` (finite per-station
+    rotation and translation residuals, one per station), ``diagnostics``; optional, checked
+    when present: ``warnings`` (strings), ``samples``, ``frame_names``, ``inputs``,
+    ``uncertainty``, ``outliers``, ``camera_frame`` and the mapping sections ``timesync``,
+    ``doctor``, ``sensitivity``, ``plan``, ``conventions``.  Derived fields of X and Z
+    (translation, quaternion, axis-angle) are recomputed from the matrix.
+
+    Raises :class:`~handeye.errors.InputFileError` naming ``path`` and the field.
+    """
+    try:
+        return _check_result(data)
+    except _Bad as e:
+        raise InputFileError(path, f"result file field {e.field}: {e.message}") from None
+
+
+def _check_result(data) -> dict:
+    if not isinstance(data, dict) or "handeye_result" not in data:
+        raise _Bad("handeye_result", "missing: not a handeye result file")
+    out = dict(data)
+    _int(data["handeye_result"], "handeye_result", lo=1)
+    setup = _str(_need(data, "setup", ""), "setup")
+    if setup not in ("eye_in_hand", "eye_to_hand"):
+        raise _Bad("setup", f"{setup!r}; expected 'eye_in_hand' or 'eye_to_hand'")
+    out["method"] = _method(_need(data, "method", ""))
+    if "pairing" in data:
+        from ..motions import PAIRINGS
+
+        if _str(data["pairing"], "pairing", max_len=100) not in PAIRINGS:
+            raise _Bad("pairing", f"unknown pairing {data['pairing']!r}; known: {', '.join(PAIRINGS)}")
+    n = _int(_need(data, "n_stations", ""), "n_stations", lo=1)
+    _int(_need(data, "n_motions", ""), "n_motions")
+    out["X"], out["Z"] = _pose(data, "X"), _pose(data, "Z")
+    res = _map(_need(data, "residuals", ""), "residuals")
+    out["residuals"] = {**res, "rotation_deg": _residual_block(res, "rotation_deg", n),
+                        "translation_mm": _residual_block(res, "translation_mm", n)}
+    if "definition" in res:
+        _str(res["definition"], "residuals.definition", max_len=10_000)
+    _diagnostics(_need(data, "diagnostics", ""))
+    w = data.get("warnings", [])
+    if not isinstance(w, list):
+        raise _Bad("warnings", f"expected a list of strings, got {_kind(w)}")
+    for k, s in enumerate(w):
+        _str(s, f"warnings[{k}]")
+    out["warnings"] = list(w)
+    if "refined" in data and not isinstance(data["refined"], bool):
+        raise _Bad("refined", f"expected true or false, got {_kind(data['refined'])}")
+    if "samples" in data:
+        _samples(data["samples"], n)
+    names = data.get("frame_names")
+    if names is not None:
+        for role, frame in _map(names, "frame_names").items():
+            _frame(frame, f"frame_names.{role}")
+    if data.get("inputs") is not None:
+        for k, v in _map(data["inputs"], "inputs").items():
+            _str(v, f"inputs.{k}", max_len=10_000)
+    if "uncertainty" in data:
+        _uncertainty(data["uncertainty"])
+    if "outliers" in data:
+        _outliers(data["outliers"], n)
+    if "sensor_scale" in data:
+        sc = _map(data["sensor_scale"], "sensor_scale")
+        _num(_need(sc, "value", "sensor_scale"), "sensor_scale.value")
+        if sc.get("std") is not None:
+            _num(sc["std"], "sensor_scale.std")
+    if "camera_frame" in data:
+        cf = _map(data["camera_frame"], "camera_frame")
+        _frame(_need(cf, "name", "camera_frame"), "camera_frame.name")
+        _frame(_need(cf, "optical_frame", "camera_frame"), "camera_frame.optical_frame")
+        out["camera_frame"] = _pose({"camera_frame": cf}, "camera_frame")
+        out["camera_frame"]["name"] = cf["name"]
+    for key in ("timesync", "doctor", "sensitivity", "plan", "conventions"):
+        if key in data:
+            _map(data[key], key)
+    return out
+
+
 def read_result(path) -> dict:
-    """Read a result file written by :func:`write_result` (YAML or JSON) back into a dict."""
+    """Read a result file written by :func:`write_result` (YAML or JSON) back into a dict,
+    validated by :func:`check_result`."""
     path = Path(path)
     if not path.is_file():
         raise InputFileError(path, "no such result file")
     data = load_structured(path)
     if not isinstance(data, dict) or "handeye_result" not in data:
         raise InputFileError(path, "not a handeye result file (no 'handeye_result' key)")
-    for key in ("setup", "X", "Z"):
-        if key not in data:
-            raise InputFileError(path, f"result file has no {key!r} section")
-    return data
+    return check_result(data, path)
 
 
 def load_calibration(path):
@@ -106,41 +425,27 @@ def load_calibration(path):
     the calibration be re-solved (``handeye.calibrate(cal.base_T_gripper, cal.cam_T_target,
     method=...)``) or extended with more stations.
     """
-    import dataclasses
-
     from ..diagnostics import MotionDiagnostics
     from ..result import Calibration
 
     data = read_result(path)
-    try:
-        X, Z = (np.array(data[k]["matrix"], dtype=float) for k in ("X", "Z"))
-        res = data["residuals"]
-        names = {f.name for f in dataclasses.fields(MotionDiagnostics)}
-        diag = MotionDiagnostics(**{k: v for k, v in data["diagnostics"].items() if k in names})
-        G = C = None
-        if "samples" in data:
-            smp = data["samples"]
-            if smp.get("units", "m") != "m":
-                raise InputFileError(path, f"samples units {smp.get('units')!r}; expected 'm'")
-            G, C = (_from_rows(smp[k], path, k) for k in ("base_T_gripper", "cam_T_target"))
-        cal = Calibration(
-            X=se3.check_poses(X, "X"), Z=se3.check_poses(Z, "Z"), setup=data["setup"], method=data["method"],
-            pairing=data.get("pairing", "auto"), n_stations=int(data["n_stations"]), n_motions=int(data["n_motions"]),
-            residual_rot_deg=np.array(res["rotation_deg"]["per_station"], dtype=float),
-            residual_trans_mm=np.array(res["translation_mm"]["per_station"], dtype=float),
-            diagnostics=diag, warnings=list(data.get("warnings", [])), base_T_gripper=G, cam_T_target=C)
-    except InputFileError:
-        raise
-    except (KeyError, TypeError, ValueError) as e:
-        raise InputFileError(path, f"result file is incomplete or malformed ({type(e).__name__}: {e})") from None
-    return cal
+    X, Z = (np.array(data[k]["matrix"], dtype=float) for k in ("X", "Z"))
+    res = data["residuals"]
+    names = {f.name for f in dataclasses.fields(MotionDiagnostics)}
+    diag = MotionDiagnostics(**{k: v for k, v in data["diagnostics"].items() if k in names})
+    G = C = None
+    if "samples" in data:
+        G, C = (_from_rows(data["samples"][k]) for k in ("base_T_gripper", "cam_T_target"))
+    return Calibration(
+        X=X, Z=Z, setup=data["setup"], method=data["method"].split(" + ")[0].strip(),
+        pairing=data.get("pairing", "auto"), n_stations=data["n_stations"], n_motions=data["n_motions"],
+        residual_rot_deg=np.array(res["rotation_deg"]["per_station"], dtype=float),
+        residual_trans_mm=np.array(res["translation_mm"]["per_station"], dtype=float),
+        diagnostics=diag, warnings=list(data["warnings"]), base_T_gripper=G, cam_T_target=C)
 
 
-def _from_rows(rows, path, name):
+def _from_rows(rows):
+    """Validated sample rows (``check_result``) -> (N, 4, 4)."""
     a = np.asarray(rows, dtype=float)
-    if a.ndim != 2 or a.shape[1] != 7:
-        raise InputFileError(path, f"samples.{name}: expected rows of 7 numbers x, y, z, qx, qy, qz, qw")
     n = np.linalg.norm(a[:, 3:], axis=1, keepdims=True)
-    if (np.abs(n - 1) > 1e-6).any():
-        raise InputFileError(path, f"samples.{name}: quaternion norm {n.ravel()[np.argmax(np.abs(n - 1))]:.6g}, not 1")
     return se3.make(se3.matrix_from_quat(a[:, 3:] / n), a[:, :3])

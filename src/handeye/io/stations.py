@@ -146,42 +146,68 @@ def parse_exports(specs) -> list:
     return out
 
 
-def write_outputs(data: dict, *, output=None, report=None, exports=(), protect=()) -> list:
-    """Write a result dict's file (YAML/JSON), HTML report and exports.
+def write_outputs(data: dict, *, output=None, report=None, exports=(), protect=(), source=None,
+                  tf_tree=None, plots=()) -> list:
+    """Write a result dict's file (YAML/JSON), HTML report, exports and plots, all or nothing.
 
-    Every path is checked and every output rendered before the first write, so an error leaves
-    nothing behind; each file is written atomically and never over a path in ``protect``.
+    Every path is checked and every output rendered before the first write; then all files are
+    written to temporary files and renamed only when all of them were written
+    (:class:`handeye.io.atomic.Outputs`), so an error leaves nothing behind, and names the
+    user's path.  Nothing is written over a path in ``protect``; a replaced file keeps its mode;
+    the ``.sh`` export is executable.
+
+    ``source`` names where ``data`` came from in error messages.  ``tf_tree``
+    (:func:`handeye.io.frames.read_tf_tree` of the bag) enables the TF check: a warning
+    (:class:`~handeye.errors.FrameWarning`) when an exported child frame already has another
+    parent in the bag.  ``plots``: extra ``(path, bytes)`` outputs committed with the rest.
     Returns the paths written.
     """
-    from .exports import export_text
-    from .results import atomic_write, dump
+    import warnings
 
+    from ..errors import FrameWarning
+    from .atomic import Outputs
+    from .exports import export_text
+    from .results import dump
+
+    out = Outputs(protect=protect)
     targets = ([("result", output)] if output else []) + ([("report", report)] if report else []) + \
         [(fmt, path) for fmt, path in parse_exports(exports)]
     for _, p in targets:
-        for q in protect:
-            if q and Path(q).exists() and Path(p).exists() and Path(p).resolve() == Path(q).resolve():
-                raise HandEyeError(f"{p}: refusing to overwrite an input file; choose another output path")
-        parent = Path(p).parent
-        if not parent.exists():
-            raise HandEyeError(f"{p}: output directory {parent} does not exist")
-        if Path(p).is_dir():
-            raise HandEyeError(f"{p}: is a directory; give a file name for the output")
-    paths = [str(Path(p).resolve()) for _, p in targets]
-    if len(set(paths)) != len(paths):
-        raise HandEyeError("two outputs name the same file: " + ", ".join(sorted({p for p in paths if paths.count(p) > 1})))
+        out.check(p)
     jobs = []
     for kind, p in targets:
         if kind == "result":
             if Path(p).suffix.lower() not in (".yaml", ".yml", ".json"):
                 raise HandEyeError(f"{p}: unknown result file type {Path(p).suffix!r}; use .yaml, .yml or .json")
-            jobs.append((p, dump(data, p)))
+            jobs.append((p, dump(data, p), False))
         elif kind == "report":
             from ..report import render_report
 
-            jobs.append((p, render_report(data)))
+            jobs.append((p, render_report(data), False))
         else:
-            jobs.append((p, export_text(data, kind)))
-    for p, text in jobs:
-        atomic_write(p, text, protect=protect)
-    return [p for p, _ in jobs]
+            text = export_text(data, kind, source=source)
+            jobs.append((p, text, kind == "ros2-static"))
+            if tf_tree is not None and kind in ("ros2-static", "launch", "urdf", "xacro"):
+                for w in tf_conflicts(data, tf_tree):
+                    warnings.warn(w, FrameWarning, stacklevel=2)
+    for p, content in plots:
+        jobs.append((p, content, False))
+    for p, content, executable in jobs:
+        out.add(p, content, executable=executable)
+    return out.commit()
+
+
+def tf_conflicts(data: dict, tf_tree, which: str = "X") -> list:
+    """Messages for each exported frame of ``which`` that already has another parent in the bag."""
+    from .exports import _pick
+
+    T, p, c, _ = _pick(data, which, None, None, "the result")
+    msgs = []
+    for parent in tf_tree.parents(c):
+        if parent != p.lstrip("/"):
+            hint = (f"; export to the camera's base frame instead (--camera-frame {parent} if {parent} is the "
+                    f"camera's own frame)" if which == "X" and "camera_frame" not in data else "")
+            msgs.append(f"{c!r} already has the parent {parent!r} in {tf_tree.source}"
+                        f"{' (/tf_static)' if (parent, c.lstrip('/')) in tf_tree.static else ' (/tf)'}: publishing "
+                        f"{p} -> {c} as well gives it two parents, which TF does not allow{hint}")
+    return msgs

@@ -145,16 +145,13 @@ def _is_float(v) -> bool:
 
 def read_visp(path, *, units: str | None = None, name: str = "poses") -> Trajectory:
     """Read ViSP pose-vector YAML (``data:`` rows ``[tx, ty, tz, tux, tuy, tuz]``, theta-u in radians)."""
-    import yaml
-
     path = Path(path)
     if not path.is_file():
         raise InputFileError(path, "no such file")
     u = _check_units(path, units)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        raise InputFileError(path, f"cannot parse: {e}") from None
+    from ._yaml import load
+
+    doc = load(path.read_text(), path)
     if not isinstance(doc, dict) or "data" not in doc:
         raise InputFileError(path, "a ViSP pose-vector file needs a 'data:' key")
     try:

@@ -72,27 +72,75 @@ def _fmt(v) -> str:
     return escape(str(v))
 
 
-def _generic(obj, depth: int = 0, key: str = "x") -> str:
-    """Nested dicts/lists as tables; long numeric lists as line charts."""
+#: Bounds on what the report renders of a section it does not know (``_generic``): a result file
+#: from someone else must not be able to make a huge page.
+GENERIC_MAX_DEPTH = 6
+GENERIC_MAX_ITEMS = 100         # entries of one mapping or list shown
+GENERIC_MAX_STRING = 2000       # characters of one string
+GENERIC_MAX_CELLS = 20000       # values rendered in one section
+GENERIC_MAX_POINTS = 2000       # points of one line chart (longer series are subsampled)
+
+
+def _generic(obj, depth: int = 0, key: str = "x", budget: list | None = None) -> str:
+    """Nested dicts/lists as tables; long numeric lists as line charts.
+
+    Bounded: at most :data:`GENERIC_MAX_DEPTH` levels, :data:`GENERIC_MAX_ITEMS` entries per
+    mapping or list, :data:`GENERIC_MAX_STRING` characters per string and
+    :data:`GENERIC_MAX_CELLS` values per section; what is left out is said.
+    """
+    if budget is None:
+        budget = [GENERIC_MAX_CELLS]
+    if budget[0] <= 0:
+        return "<span class='muted'>&hellip;</span>"
+    budget[0] -= 1
+    if depth > GENERIC_MAX_DEPTH and isinstance(obj, (dict, list)):
+        return f"<span class='muted'>(nested deeper than {GENERIC_MAX_DEPTH} levels: not shown)</span>"
+
+    def more(n_total, n_shown):
+        return (f"<span class='muted'>&hellip; {n_total - n_shown} more not shown</span>"
+                if n_total > n_shown else "")
+
     if isinstance(obj, dict):
-        rows = "".join(f"<tr><th>{escape(str(k))}</th><td>{_generic(v, depth + 1, f'{key}-{k}')}</td></tr>"
-                       for k, v in obj.items())
-        return f"<table>{rows}</table>"
+        items = list(obj.items())[:GENERIC_MAX_ITEMS]
+        rows = "".join(f"<tr><th>{_clip(k)}</th><td>{_generic(v, depth + 1, f'{key}-{str(k)[:40]}', budget)}</td></tr>"
+                       for k, v in items)
+        return f"<table>{rows}</table>" + more(len(obj), len(items))
     if isinstance(obj, list):
         if obj and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in obj):
+            vals = np.array([float(v) if np.isfinite(float(v)) else np.nan for v in obj[:100_000]])
             if len(obj) > 8:
-                safe = "".join(c if c.isalnum() else "-" for c in key)
-                return svg.line_chart(np.arange(len(obj)), obj, title=key.split("-")[-1], svg_id=f"plot-{safe}",
-                                      width=520, height=160)
+                budget[0] -= min(len(vals), GENERIC_MAX_POINTS)
+                idx = np.arange(len(vals))
+                if len(vals) > GENERIC_MAX_POINTS:
+                    idx = np.linspace(0, len(vals) - 1, GENERIC_MAX_POINTS).round().astype(int)
+                ok = np.isfinite(vals[idx])
+                safe = "".join(c if c.isalnum() else "-" for c in key)[:80]
+                if ok.sum() < 2:
+                    return "<span class='muted'>(no finite values)</span>"
+                note = (f"<span class='muted'>{len(obj)} values, {len(idx)} plotted</span>"
+                        if len(idx) < len(obj) else "")
+                return svg.line_chart(idx[ok], vals[idx][ok], title=key.split("-")[-1][:80], svg_id=f"plot-{safe}",
+                                      width=520, height=160) + note
             return ", ".join(_fmt(float(v)) for v in obj)
-        if obj and all(isinstance(v, dict) for v in obj):
-            cols = list(dict.fromkeys(k for v in obj for k in v))
-            head = "".join(f"<th>{escape(str(c))}</th>" for c in cols)
-            body = "".join("<tr>" + "".join(f"<td>{_generic(v.get(c, ''), depth + 1)}</td>" for c in cols) + "</tr>"
-                           for v in obj)
-            return f"<table><tr>{head}</tr>{body}</table>"
-        return "<br>".join(_generic(v, depth + 1) for v in obj)
+        items = obj[:GENERIC_MAX_ITEMS]
+        if items and all(isinstance(v, dict) for v in items):
+            cols = list(dict.fromkeys(k for v in items for k in list(v)[:GENERIC_MAX_ITEMS]))[:GENERIC_MAX_ITEMS]
+            head = "".join(f"<th>{_clip(c)}</th>" for c in cols)
+            body = "".join("<tr>" + "".join(f"<td>{_generic(v.get(c, ''), depth + 1, budget=budget)}</td>" for c in cols)
+                           + "</tr>" for v in items)
+            return f"<table><tr>{head}</tr>{body}</table>" + more(len(obj), len(items))
+        return "<br>".join(_generic(v, depth + 1, budget=budget) for v in items) + more(len(obj), len(items))
+    if isinstance(obj, str):
+        return _clip(obj)
     return _fmt(obj)
+
+
+def _clip(s) -> str:
+    """A string escaped and cut at :data:`GENERIC_MAX_STRING` characters."""
+    s = str(s)
+    if len(s) > GENERIC_MAX_STRING:
+        return escape(s[:GENERIC_MAX_STRING]) + f"<span class='muted'>&hellip; ({len(s)} characters)</span>"
+    return escape(s)
 
 
 def _pose_table(data: dict) -> str:

@@ -27,8 +27,10 @@ class Registry:
         """The solver registered as ``name``; the error lists the known names."""
         try:
             return self._solvers[name]
-        except KeyError:
-            raise ValueError(f"unknown {self.kind} method {name!r}; known methods: "
+        except (KeyError, TypeError):
+            from ..errors import OptionError
+
+            raise OptionError(f"unknown {self.kind} method {name!r}; known methods: "
                              f"{', '.join(self.names())}") from None
 
     def names(self) -> list[str]:

@@ -199,9 +199,9 @@ def parse_intrinsics_spec(spec: str) -> Intrinsics:
 
 def _opencv_yaml_load(text: str):
     """Parse OpenCV FileStorage YAML (``%YAML:1.0`` header, ``!!opencv-matrix`` tags) with PyYAML."""
-    import yaml
+    from ..io._yaml import SafeLoader, load
 
-    class Loader(yaml.SafeLoader):
+    class Loader(SafeLoader):      # aliases refused (handeye.io._yaml)
         pass
 
     def matrix(loader, node):
@@ -210,7 +210,7 @@ def _opencv_yaml_load(text: str):
     Loader.add_constructor("tag:yaml.org,2002:opencv-matrix", matrix)
     Loader.add_constructor("tag:yaml.org,2002:opencv-nd-matrix", matrix)
     text = re.sub(r"^%YAML[: ]1\.0\s*\n", "", text)
-    return yaml.load(text, Loader=Loader)
+    return load(text, loader=Loader)
 
 
 def _matrix(value, path, key, shape=None) -> np.ndarray:

@@ -1,0 +1,60 @@
+"""The one YAML loader of every file handeye reads: safe (no ``!!python`` tags) and without
+anchors and aliases.
+
+``yaml.safe_load`` builds aliases as shared references, so a few hundred bytes of nested
+aliases (a "billion laughs" file) describe 10^9 leaves that every consumer that walks the
+data (a numeric conversion, a dump, the HTML report) then expands.  No file handeye reads
+needs an alias, so they are refused at parse time, with the line and column of the first one.
+Documents without a ``*`` cannot hold an alias and are parsed by libyaml's C loader when it
+is available (fast on large files); the others by the pure-Python loader that refuses them.
+"""
+
+from __future__ import annotations
+
+import yaml
+
+from ..errors import InputFileError
+
+
+class AliasError(yaml.YAMLError):
+    """A YAML alias (``*name``) in a file handeye reads."""
+
+
+class SafeLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses aliases (subclass it to add constructors for a format)."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            m = event.start_mark
+            raise AliasError(f"line {m.line + 1}, column {m.column + 1}: YAML alias *{event.anchor} refused "
+                             "(handeye reads no anchors or aliases: they can expand a small file into "
+                             "billions of values); write the values out")
+        return super().compose_node(parent, index)
+
+
+def _fast_loader(loader):
+    if loader is not SafeLoader:
+        return loader
+    return getattr(yaml, "CSafeLoader", SafeLoader)
+
+
+def load(text: str, path=None, *, loader=SafeLoader):
+    """Parse one YAML document with aliases refused.
+
+    A parse error (or an alias) is an :class:`InputFileError` naming ``path`` and the parser's
+    line and column (without ``path``: the ``yaml.YAMLError`` itself, for the caller to wrap).  ``loader``: :class:`SafeLoader` or a subclass of it.
+    """
+    if not (isinstance(loader, type) and issubclass(loader, SafeLoader)):
+        raise TypeError("loader must be handeye.io._yaml.SafeLoader or a subclass of it")
+    use = loader if "*" in text else _fast_loader(loader)
+    try:
+        return yaml.load(text, Loader=use)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as e:
+        if path is None:
+            raise
+        raise InputFileError(path, f"cannot parse: {e}") from None
+    except RecursionError:
+        if path is None:
+            raise AliasError("nested too deeply") from None
+        raise InputFileError(path, "cannot parse: nested too deeply") from None

@@ -1,0 +1,207 @@
+"""Frame names and the TF tree around an export.
+
+Frame names
+    Every frame name that reaches an export (from a result file, a bag, ``--parent-frame`` /
+    ``--child-frame`` or a Python argument) must be a ROS name: tokens of letters, digits and
+    underscores, not starting with a digit, separated by single ``/`` (one leading ``/`` is
+    allowed, as tf2 strips it), no ``__`` (reserved by ROS 2), at most 255 characters.
+    Anything else is refused by :func:`check_frame_name` with an error naming where the name
+    came from; the exports quote every value for their target language as well.
+
+Camera frame
+    A calibration against ``camera_optical`` gives ``X = tool0_T_camera_optical``; when the
+    camera driver already publishes ``camera_link -> camera_optical``, publishing X as well
+    would give ``camera_optical`` two parents.  :func:`with_camera_frame` records the fixed
+    ``camera_link_T_camera_optical`` in the result (section ``camera_frame``), and the exports
+    of X then publish ``tool0 -> camera_link``: ``tool0_T_camera_link = X @ inv(camera_link_T_camera_optical)``
+    (eye-to-hand: ``base_T_camera_link``).  The fixed transform comes from a bag's
+    ``/tf_static`` (:func:`read_tf_tree`, :meth:`TFTree.static_transform`) or is given.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import se3
+from ..errors import HandEyeError, InputFileError, OptionError
+
+_TOKEN = r"[A-Za-z_][A-Za-z0-9_]*"
+_NAME = re.compile(rf"/?{_TOKEN}(?:/{_TOKEN})*")
+MAX_NAME = 255
+
+#: Role names of the frames of X and Z per setup (``handeye.result.FRAMES``).
+ROLES = ("base", "gripper", "cam", "target")
+
+
+def frame_name_problem(name) -> str | None:
+    """Why ``name`` is not a ROS frame name, or None if it is one."""
+    if not isinstance(name, str):
+        return f"expected a string, got {type(name).__name__}"
+    if not name:
+        return "empty"
+    if len(name) > MAX_NAME:
+        return f"{len(name)} characters (at most {MAX_NAME})"
+    if not _NAME.fullmatch(name):
+        bad = sorted({c for c in name if not (c.isascii() and (c.isalnum() or c in "_/"))})
+        if bad:
+            return "contains " + ", ".join(repr(c) for c in bad[:5]) + \
+                ": only letters, digits, '_' and '/' between names are allowed"
+        parts = (name[1:] if name.startswith("/") else name).split("/")
+        if any(not t for t in parts):
+            return "empty part between '/' (a trailing '/' or '//')"
+        return "a name (or a part between '/') starts with a digit"
+    if "__" in name:
+        return "contains '__' (reserved in ROS 2 names)"
+    return None
+
+
+def check_frame_name(name, where: str) -> str:
+    """Return ``name`` if it is a ROS frame name, else raise :class:`~handeye.errors.OptionError`
+    naming ``where`` it came from (``"--parent-frame"``, ``"result.yaml: frame_names.cam"``...)."""
+    why = frame_name_problem(name)
+    if why is not None:
+        shown = repr(name) if len(repr(name)) <= 80 else repr(name)[:77] + "..."
+        raise OptionError(f"{where}: {shown} is not a valid ROS frame name ({why})")
+    return name
+
+
+# ---- the TF tree of a bag ------------------------------------------------------------------------
+
+@dataclass
+class TFTree:
+    """The TF edges of a bag: ``edges[(parent, child)]`` is the last ``parent_T_child`` seen;
+    ``static`` holds the edges published on ``/tf_static``."""
+
+    source: str
+    edges: dict = field(default_factory=dict)
+    static: set = field(default_factory=set)
+
+    def parents(self, child: str) -> list:
+        """The frames that publish ``child`` (a valid tree has at most one)."""
+        return sorted({p for p, c in self.edges if c == child.lstrip("/")})
+
+    def static_transform(self, parent: str, child: str) -> np.ndarray:
+        """``parent_T_child`` through a chain of ``/tf_static`` edges (walked up or down)."""
+        from .bags import _chain
+
+        parent, child = parent.lstrip("/"), child.lstrip("/")
+        static_edges = {e: None for e in self.static}
+        if not static_edges:
+            raise InputFileError(self.source, f"no /tf_static transforms: cannot look up {parent} -> {child}; "
+                                              "give the transform (--camera-transform x,y,z,qx,qy,qz,qw)")
+        try:
+            chain = _chain(static_edges, parent, child, Path(self.source))
+        except InputFileError as e:
+            raise InputFileError(self.source, f"{parent} -> {child} is not fixed in /tf_static: "
+                                              f"{str(e).split(': ', 1)[-1]}") from None
+        T = np.eye(4)
+        for edge, inverted in chain:
+            T = T @ (se3.inv(self.edges[edge]) if inverted else self.edges[edge])
+        return T
+
+
+def read_tf_tree(path) -> TFTree:
+    """The TF edges (``/tf`` and ``/tf_static``) of a ROS 1 or ROS 2 bag."""
+    from .bags import TF_TOPICS, _open, _pose7, _to_T
+
+    path = Path(path)
+    reader = _open(path)
+    try:
+        reader.open()
+    except Exception as e:  # rosbags raises its own error types for unreadable bags
+        raise InputFileError(path, f"cannot open bag: {e}") from None
+    last, static = {}, set()
+    try:
+        conns = [c for c in reader.connections if c.topic in TF_TOPICS]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            for tr in msg.transforms:
+                e = (tr.header.frame_id.lstrip("/"), tr.child_frame_id.lstrip("/"))
+                last[e] = _pose7(tr)
+                if conn.topic == "/tf_static":
+                    static.add(e)
+    except InputFileError:
+        raise
+    except Exception as e:
+        raise InputFileError(path, f"cannot read the TF messages: {type(e).__name__}: {e}") from None
+    finally:
+        reader.close()
+    edges = {}
+    for e, row in last.items():
+        T, n = _to_T([row])
+        if not np.isfinite(T).all() or abs(n[0] - 1.0) > 1e-3:
+            raise InputFileError(path, f"TF transform {e[0]} -> {e[1]}: not a valid rigid transform "
+                                       f"(quaternion norm {n[0]:.6g})")
+        edges[e] = T[0]
+    return TFTree(str(path), edges, static)
+
+
+# ---- the camera frame of the exports ------------------------------------------------------------
+
+def camera_frame_role(setup: str) -> tuple[str, str]:
+    """(parent role, child role) of X: the camera is X's child in both setups."""
+    return ("gripper", "cam") if setup == "eye_in_hand" else ("base", "cam")
+
+
+def with_camera_frame(data: dict, camera_frame: str, camera_T_optical, *, source: str = "given") -> dict:
+    """The result dict ``data`` with X's exports re-parented onto ``camera_frame``.
+
+    ``camera_T_optical`` is the fixed ``camera_frame_T_<X's child>`` (e.g. ``camera_link_T_camera_optical``
+    published by the camera driver); the exports of X then publish ``<X's parent> -> camera_frame``
+    with ``X @ inv(camera_T_optical)``, so that the driver's own transform stays the only parent
+    of the optical frame.  X itself (and Z, the residuals, the samples) are unchanged: the result
+    still describes the frame the sensor measured in.
+    """
+    check_frame_name(camera_frame, "camera frame")
+    T = se3.check_poses(np.asarray(camera_T_optical, dtype=float), f"{camera_frame}_T_optical")
+    if T.shape != (4, 4):
+        raise OptionError(f"the camera transform must be one 4x4 pose, got shape {T.shape}")
+    from ..result import describe_pose
+
+    optical = data["X"]["child_frame"]
+    out = dict(data)
+    out["camera_frame"] = {"name": camera_frame, "optical_frame": optical,
+                           "transform": f"{camera_frame}_T_{optical}", "source": str(source), **describe_pose(T)}
+    return out
+
+
+def parse_pose7(text: str, what: str) -> np.ndarray:
+    """``x,y,z,qx,qy,qz,qw`` (metres, quaternion scalar last) -> 4x4; errors name ``what``."""
+    try:
+        vals = [float(v) for v in str(text).split(",")]
+    except ValueError:
+        raise OptionError(f"{what}: {text!r} is not x,y,z,qx,qy,qz,qw (7 comma-separated numbers)") from None
+    if len(vals) != 7 or not np.isfinite(vals).all():
+        raise OptionError(f"{what}: expected 7 finite numbers x,y,z,qx,qy,qz,qw, got {text!r}")
+    q = np.array(vals[3:])
+    n = np.linalg.norm(q)
+    if abs(n - 1.0) > 1e-3:
+        raise OptionError(f"{what}: quaternion (qx, qy, qz, qw) has norm {n:.6g}, not 1")
+    return se3.make(se3.matrix_from_quat(q / n), vals[:3])
+
+
+def frames_of(data: dict, which: str) -> tuple[str, str]:
+    """(parent, child) frame names of ``which`` in a result dict (real names when known)."""
+    if which not in ("X", "Z"):
+        raise HandEyeError(f"which must be 'X' or 'Z', got {which!r}")
+    sec = data[which]
+    names = data.get("frame_names") or {}
+    from ..result import FRAMES
+
+    roles = FRAMES.get(data.get("setup"), {}).get(which)
+    if roles:
+        return names.get(roles[0], sec["parent_frame"]), names.get(roles[1], sec["child_frame"])
+    return sec["parent_frame"], sec["child_frame"]
+
+
+def named_roles(data: dict, which: str) -> tuple[bool, bool]:
+    """Whether ``which``'s parent and child have real names (not only role names) in ``data``."""
+    from ..result import FRAMES
+
+    names = data.get("frame_names") or {}
+    roles = FRAMES.get(data.get("setup"), {}).get(which, ("", ""))
+    return roles[0] in names, roles[1] in names
