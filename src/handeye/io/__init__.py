@@ -4,6 +4,7 @@ from .bags import parse_frames, read_bag
 from .exports import FORMATS, export_text, read_export, write_export
 from .poses import PoseFile, read_poses
 from .results import (
+           check_result,
            atomic_write,
            load_calibration,
            read_result,
@@ -21,7 +22,7 @@ from .trajectories import (
            write_tum,
 )
 
-__all__ = ["PoseFile", "read_poses", "write_result", "atomic_write", "read_result", "load_calibration",
+__all__ = ["PoseFile", "read_poses", "write_result", "check_result", "atomic_write", "read_result", "load_calibration",
            "result_dict", "Trajectory", "interpolate", "read_stations", "read_trajectory", "read_tum", "read_visp", "write_tum", "read_bag",
            "parse_frames", "FORMATS", "export_text", "write_export", "read_export", "LoadedStations", "load_stations",
            "write_outputs"]
