@@ -182,22 +182,14 @@ def _boom(exc):
 def test_main_handles_interrupt_pipe_and_bugs(monkeypatch, capsys):
     import handeye.cli as cli
 
-    real = cli.build_parser
-
     def patched(exc):
-        def build():
-            p = real()
-            p.set_defaults(func=_boom(exc))
-            for a in p._subparsers._group_actions[0].choices.values():
-                a.set_defaults(func=_boom(exc))
-            return p
-        return build
+        return _boom(exc)
 
-    monkeypatch.setattr(cli, "build_parser", patched(KeyboardInterrupt()))
+    monkeypatch.setattr(cli, "_run_methods", patched(KeyboardInterrupt()))
     assert main(["methods"]) == 130
     err = capsys.readouterr().err
     assert err == "handeye: interrupted\n"
-    monkeypatch.setattr(cli, "build_parser", patched(ZeroDivisionError("float division by zero")))
+    monkeypatch.setattr(cli, "_run_methods", patched(ZeroDivisionError("float division by zero")))
     assert main(["methods"]) == 70
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "internal error" in err and "ZeroDivisionError" in err and "--debug" in err
@@ -207,7 +199,7 @@ def test_main_handles_interrupt_pipe_and_bugs(monkeypatch, capsys):
     assert "Traceback (most recent call last)" in err and "ZeroDivisionError" in err
     assert main(["methods", "--debug"]) == 70             # --debug anywhere on the line
     assert "Traceback" in capsys.readouterr().err
-    monkeypatch.setattr(cli, "build_parser", patched(HandEyeError("bad data")))
+    monkeypatch.setattr(cli, "_run_methods", patched(HandEyeError("bad data")))
     assert main(["methods"]) == 1
     assert capsys.readouterr().err == "handeye: error: bad data\n"
 
@@ -236,10 +228,7 @@ def test_ctrl_c_in_a_real_process_exits_130(tmp_path):
 
     code = (f"import sys; sys.path.insert(0, {SRC!r}); import handeye.cli as c, time\n"
             "def slow(args):\n    print('ready', flush=True); time.sleep(60)\n"
-            "real = c.build_parser\n"
-            "def build():\n    p = real()\n"
-            "    [a.set_defaults(func=slow) for a in p._subparsers._group_actions[0].choices.values()]\n    return p\n"
-            "c.build_parser = build\nsys.exit(c.main(['methods']))\n")
+            "c._run_methods = slow\nsys.exit(c.main(['methods']))\n")
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert p.stdout.readline().strip() == b"ready"
     time.sleep(0.1)
