@@ -107,7 +107,7 @@ def test_json_and_yaml_pose_files(data, tmp_path):
         ("x,y,z,qx,qy,qz,qw\n0,0,0,0,0,0,1\n0,0,zero,0,0,0,1\n", r"robot.csv:3: column 'z': 'zero' is not a number"),
         ("x,y,z,qx,qy,qz,qw\n0,0,0,0,0,0,1\n0,0,0,0,0,0.5,1\n", r"robot.csv:3: quaternion .* norm"),
         ("x,y,z,qx,qy,qz,qw\n0,0,0,0,0,0,1\n0,0,0,0,0,1\n", r"robot.csv:3: expected 7 columns, found 6"),
-        ("a,b,c\n1,2,3\n", r"robot.csv:1: header a,b,c names neither"),
+        ("a,b,c\n1,2,3\n", r"robot.csv:1: header a,b,c names no known pose layout"),
         ("# only a comment\n", r"robot.csv: no poses found"),
         ("1,2,3\n", r"robot.csv:1: a CSV without header must have 16 numbers"),
         ("# header comment\n" + ",".join(["1"] * 12 + ["0", "0", "0", "1"]) + "\n", r"robot.csv:2: base_T_gripper.*not orthonormal"),

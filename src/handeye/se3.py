@@ -18,6 +18,12 @@ from .errors import PoseError
 ORTHO_TOL = 1e-5
 #: Largest defect that ``orthonormalize=True`` is willing to repair.
 REPAIR_TOL = 1e-2
+#: Largest translation component (metres) a pose may have: beyond it a file holds the wrong
+#: units or a corrupted number, and squared distances would lose all precision or overflow.
+MAX_TRANSLATION = 1e6
+#: Tolerance on the norm of a quaternion read from a file or the command line (files store a
+#: limited number of digits; the quaternion is normalized after this check).
+QUAT_NORM_TOL = 1e-3
 
 
 def _index(flat_index: int, batch_shape: tuple) -> int | tuple:
@@ -34,7 +40,8 @@ def _det3(R: np.ndarray) -> np.ndarray:
 
 
 def check_poses(
-    T, name: str = "poses", *, tol: float = ORTHO_TOL, orthonormalize: bool = False
+    T, name: str = "poses", *, tol: float = ORTHO_TOL, orthonormalize: bool = False,
+    max_translation: float | None = None,
 ) -> np.ndarray:
     """Validate a stack of rigid transforms and return it as a float array.
 
@@ -49,29 +56,46 @@ def check_poses(
     orthonormalize : bool, keyword-only
         Opt-in repair: rotations whose defect is at most :data:`REPAIR_TOL` are replaced by the
         nearest rotation (SVD).  A returned copy is repaired; the input is never modified.
+    max_translation : float, keyword-only
+        Largest plausible translation norm (default :data:`MAX_TRANSLATION` metres); anything
+        larger is a unit or parsing mistake, and squares of it would overflow downstream.
 
     Raises
     ------
     PoseError
-        Naming the first offending pose index and its defect: wrong shape, non-finite entries,
-        last row not ``[0, 0, 0, 1]``, non-orthonormal rotation, or a reflection (det = -1).
+        Naming the first offending pose index and its defect: wrong shape, non-finite entries
+        (always tested, and named by row and column), an implausibly large translation, last
+        row not ``[0, 0, 0, 1]``, non-orthonormal rotation (quoting the defect that exceeds the
+        tolerance), or a reflection (det = -1).
     """
     T = np.asarray(T)
     if T.ndim < 2 or T.shape[-2:] != (4, 4):
         raise PoseError(name, None, f"expected shape (..., 4, 4), got {T.shape}")
-    if not np.issubdtype(T.dtype, np.number):
-        raise PoseError(name, None, f"expected numbers, got dtype {T.dtype}")
+    if not (np.issubdtype(T.dtype, np.number) or T.dtype == bool) or np.iscomplexobj(T):
+        raise PoseError(name, None, f"expected real numbers, got dtype {T.dtype}")
     T = np.array(T, dtype=float)
     batch = T.shape[:-2]
     flat = T.reshape(-1, 4, 4)
     if flat.shape[0] == 0:
         raise PoseError(name, None, "the stack is empty")
+    finite = np.isfinite(flat).all(axis=(1, 2))
+    if not finite.all():
+        i = int(np.argmin(finite))
+        r, c = (int(v) for v in np.argwhere(~np.isfinite(flat[i]))[0])
+        raise PoseError(name, _index(i, batch), f"contains NaN or infinity (entry [{r}, {c}] = {flat[i, r, c]})")
+    limit_t = MAX_TRANSLATION if max_translation is None else max_translation
+    tmax = np.abs(flat[:, :3, 3]).max(axis=1)
+    if (tmax > limit_t).any():
+        i = int(np.argmax(tmax > limit_t))
+        raise PoseError(name, _index(i, batch),
+                        f"translation {flat[i, :3, 3].tolist()} is implausibly large (beyond {limit_t:g} m): "
+                        "wrong units, or a corrupted number")
     R = flat[:, :3, :3]
     det = _det3(R)
     ortho = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2))
     last = np.abs(flat[:, 3, :] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
     limit = REPAIR_TOL if orthonormalize else tol
-    # one combined test on the fast path; the loop below only runs to name the defect
+    # one combined test on the fast path; the code below only runs to name the defect
     ok = (last <= tol) & (np.maximum(ortho, np.abs(det - 1.0)) <= limit)
     if ok.all():
         if orthonormalize:
@@ -80,8 +104,6 @@ def check_poses(
         return flat.reshape(T.shape)
     i = int(np.argmin(ok))
     where = _index(i, batch)
-    if not np.isfinite(flat[i]).all():
-        raise PoseError(name, where, "contains NaN or infinity")
     if last[i] > tol:
         raise PoseError(name, where, f"last row is {flat[i, 3].tolist()}, expected [0, 0, 0, 1]")
     if det[i] < 0:
@@ -91,11 +113,53 @@ def check_poses(
             "(a left-handed frame or a transposed/mirrored axis?)",
         )
     hint = "" if orthonormalize else "; pass orthonormalize=True (CLI: --orthonormalize) to repair small defects"
+    ddet = abs(det[i] - 1.0)
+    # quote the defect that exceeds the tolerance (both when both do)
+    defects = [f"max|R^T R - I| = {ortho[i]:.3g}"] if ortho[i] > limit else []
+    if ddet > limit:
+        defects.append(f"|det R - 1| = {ddet:.3g}")
     raise PoseError(
         name, where,
-        f"rotation is not orthonormal: max|R^T R - I| = {ortho[i]:.3g}, det = {det[i]:.9g} "
-        f"(tolerance {limit:g}){hint}",
+        f"rotation is not orthonormal: {' and '.join(defects)} {'exceed' if len(defects) > 1 else 'exceeds'} "
+        f"the tolerance {limit:g}{hint}",
     )
+
+
+def poses_from_quat_rows(rows, name: str = "poses", *, scalar_first: bool = False,
+                         tol: float = QUAT_NORM_TOL) -> np.ndarray:
+    """Poses ``(N, 4, 4)`` from rows ``(N, 7)`` of ``x, y, z`` and a quaternion.
+
+    The one quaternion-row parser of every reader (pose files, trajectories, bags, result files,
+    command-line values).  The quaternion is ``qx, qy, qz, qw`` (``scalar_first=False``) or
+    ``qw, qx, qy, qz``; it must be finite with norm within ``tol`` of 1 (files store a limited
+    number of digits; it is then normalized).  Translations are checked by :func:`check_poses`.
+
+    Raises
+    ------
+    PoseError
+        Naming the first bad row: non-finite value (and its column), zero quaternion, a norm
+        away from 1 (with a hint at the other quaternion order when that one fits better).
+    """
+    a = np.asarray(rows, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 7:
+        raise PoseError(name, None, f"expected rows of 7 numbers (x, y, z and a quaternion), got shape {a.shape}")
+    cols = ("x", "y", "z", "qw", "qx", "qy", "qz") if scalar_first else ("x", "y", "z", "qx", "qy", "qz", "qw")
+    finite = np.isfinite(a)
+    if not finite.all():
+        i, c = (int(v) for v in np.argwhere(~finite)[0])
+        raise PoseError(name, i, f"{cols[c]} = {a[i, c]} is not a finite number")
+    q = a[:, [4, 5, 6, 3]] if scalar_first else a[:, 3:]
+    big = np.abs(q).max(axis=1) > 1e3      # norms of such rows would only be wrong, or overflow
+    n = np.sqrt(np.einsum("ij,ij->i", q, q)) if not big.any() else np.linalg.norm(q, axis=1)
+    bad = ~(np.abs(n - 1.0) <= tol)
+    if bad.any():
+        i = int(np.argmax(bad))
+        order = "qw, qx, qy, qz" if scalar_first else "qx, qy, qz, qw"
+        if n[i] == 0:
+            raise PoseError(name, i, f"quaternion ({order}) is zero: not a rotation")
+        raise PoseError(name, i, f"quaternion ({order}) = {a[i, 3:].tolist()} has norm {n[i]:.6g}, not 1 "
+                                 f"(tolerance {tol:g})")
+    return make(matrix_from_quat(q / n[:, None]), a[:, :3])
 
 
 def make(R, t) -> np.ndarray:

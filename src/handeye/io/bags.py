@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import se3
-from ..errors import InputFileError
+from ..errors import InputFileError, PoseError
 from .trajectories import Trajectory, _finish, interpolate
 
 TF_TOPICS = ("/tf", "/tf_static")
@@ -66,11 +66,12 @@ def _pose7(msg) -> list:
     return _vec7(pose.position, pose.orientation)
 
 
-def _to_T(rows) -> np.ndarray:
-    a = np.asarray(rows, dtype=float).reshape(-1, 7)
-    q = a[:, 3:]
-    n = np.linalg.norm(q, axis=1, keepdims=True)
-    return se3.make(se3.matrix_from_quat(q / np.where(n > 0, n, 1.0)), a[:, :3]), n[:, 0]
+def _to_T(rows, bag, what: str) -> np.ndarray:
+    """Poses of ``[x, y, z, qx, qy, qz, qw]`` rows; a bad row names ``what`` and its message."""
+    try:
+        return se3.poses_from_quat_rows(np.asarray(rows, dtype=float).reshape(-1, 7))
+    except PoseError as e:
+        raise InputFileError(bag, f"{what}, message {e.index}: {e.defect}") from None
 
 
 def _open(path: Path):
@@ -114,9 +115,13 @@ def _chain(edges: dict, parent: str, child: str, bag: Path) -> list:
     return out[::-1]
 
 
-def _edge_stream(data) -> tuple[np.ndarray, np.ndarray]:
+def _edge_stream(data, bag, edge) -> tuple[np.ndarray, np.ndarray]:
     stamps = np.array([d[0] for d in data])
-    T, _ = _to_T([d[1] for d in data])
+    what = f"/tf transform {edge[0]} -> {edge[1]}"
+    T = _to_T([d[1] for d in data], bag, what)
+    if not np.isfinite(stamps).all():
+        k = int(np.argmax(~np.isfinite(stamps)))
+        raise InputFileError(bag, f"{what}, message {k}: stamp {stamps[k]} is not finite")
     order = np.argsort(stamps, kind="stable")
     stamps, T = stamps[order], T[order]
     keep = np.concatenate([[True], np.diff(stamps) > 0])    # republished identical stamps
@@ -126,7 +131,7 @@ def _edge_stream(data) -> tuple[np.ndarray, np.ndarray]:
 def _lookup(edges: dict, static: set, spec: tuple, bag: Path, name: str) -> Trajectory:
     parent, child = spec
     chain = _chain(edges, parent, child, bag)
-    streams = [_edge_stream(edges[e]) for e, _ in chain]
+    streams = [_edge_stream(edges[e], bag, e) for e, _ in chain]
     dynamic = [k for k, (e, _) in enumerate(chain) if e not in static]
     if not dynamic:
         raise InputFileError(bag, f"{parent} -> {child}: every transform of the chain is static (/tf_static); "
@@ -171,9 +176,11 @@ def read_bag(path, streams: dict, *, progress: bool | None = None) -> dict:
     path = Path(path)
     want_tf = any(not isinstance(s, str) for s in streams.values())
     topics = {s for s in streams.values() if isinstance(s, str)}
-    reader = _open(path)
     try:
+        reader = _open(path)
         reader.open()
+    except InputFileError:
+        raise
     except Exception as e:  # rosbags raises its own error types for unreadable bags
         raise InputFileError(path, f"cannot open bag: {e}") from None
     try:
@@ -190,19 +197,30 @@ def read_bag(path, streams: dict, *, progress: bool | None = None) -> dict:
         bar = _progress(sum(c.msgcount for c in conns), progress, path)
         edges, static = defaultdict(list), set()
         topic_data = defaultdict(list)
+        count = 0
         try:
             for conn, t_ns, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
-                if conn.topic in TF_TOPICS:
-                    for tr in msg.transforms:
-                        e = (tr.header.frame_id.lstrip("/"), tr.child_frame_id.lstrip("/"))
-                        edges[e].append((_stamp(tr, t_ns), _pose7(tr)))
-                        if conn.topic == "/tf_static":
-                            static.add(e)
-                if conn.topic in topics:
-                    topic_data[conn.topic].append((_stamp(msg, t_ns), _pose7(msg)))
+                count += 1
+                try:
+                    msg = reader.deserialize(raw, conn.msgtype)
+                    if conn.topic in TF_TOPICS:
+                        for tr in msg.transforms:
+                            e = (tr.header.frame_id.lstrip("/"), tr.child_frame_id.lstrip("/"))
+                            edges[e].append((_stamp(tr, t_ns), _pose7(tr)))
+                            if conn.topic == "/tf_static":
+                                static.add(e)
+                    if conn.topic in topics:
+                        topic_data[conn.topic].append((_stamp(msg, t_ns), _pose7(msg)))
+                except Exception as ex:  # a damaged message: rosbags/struct/codec errors of any type
+                    raise InputFileError(path, f"message {count} on {conn.topic} cannot be decoded "
+                                               f"({type(ex).__name__}: {ex}); the bag is damaged") from None
                 if bar is not None:
                     bar.update()
+        except InputFileError:
+            raise
+        except Exception as ex:  # a damaged bag index or chunk
+            raise InputFileError(path, f"cannot read the bag after {count} messages ({type(ex).__name__}: {ex}); "
+                                       "the bag is damaged") from None
         finally:
             if bar is not None:
                 bar.close()
@@ -214,11 +232,7 @@ def read_bag(path, streams: dict, *, progress: bool | None = None) -> dict:
             data = topic_data[spec]
             if not data:
                 raise InputFileError(path, f"topic {spec!r} has no messages")
-            T, n = _to_T([d[1] for d in data])
-            bad = np.abs(n - 1.0) > 1e-3
-            if bad.any():
-                k = int(np.argmax(bad))
-                raise InputFileError(path, f"topic {spec!r}, message {k}: quaternion norm {n[k]:.6g}, not 1")
+            T = _to_T([d[1] for d in data], path, f"topic {spec!r}")
             out[name] = _finish([d[0] for d in data], T, f"{path}:{spec}", name, [f"message {k}" for k in range(len(data))])
         else:
             out[name] = _lookup(edges, static, tuple(spec), path, name)

@@ -1,24 +1,44 @@
 """Reading pose files: CSV, JSON and YAML, one pose per station, in station order.
 
 CSV
-    ``#`` starts a comment.  Either a header naming the columns ``x,y,z,qx,qy,qz,qw``
-    (scalar-last quaternion; optional ``stamp`` and ``id`` columns are kept as metadata), or
-    ``m00,m01,...,m33`` (row-major 4x4), or no header and 16 numbers per row (row-major 4x4).
+    ``#`` starts a comment; a UTF-8 byte-order mark is accepted.  A header names the columns
+    (any order, case-insensitive; see :data:`POSE_FORMATS`), or there is no header and every
+    row holds 16 numbers (row-major 4x4).  Optional ``stamp`` (``time``/``timestamp``) and
+    ``id`` (``station``) columns are kept as metadata.  Large files are parsed in one
+    vectorized pass (``numpy.loadtxt``) after the header has been validated; only when that pass
+    finds a problem is the file parsed again line by line, to name the line and column.
 JSON / YAML
-    ``{"units": "m" | "mm", "poses": [...]}`` or a bare list; each pose is
-    ``{"x":..,"y":..,"z":..,"qx":..,"qy":..,"qz":..,"qw":..}``, ``{"matrix": [[4x4]]}``, a 4x4
-    nested list, or 16 numbers.
+    ``{"units": "m" | "mm", "poses": [...]}`` or a bare list; each pose is a mapping with the
+    keys of one of :data:`POSE_FORMATS` (e.g. ``{"x":..,"y":..,"z":..,"qx":..,"qy":..,"qz":..,
+    "qw":..}``), ``{"matrix": [[4x4]]}``, a 4x4 nested list, or 16 numbers.
 
-Translations are in metres unless the file (``units`` key) or the caller says millimetres.
-Quaternions must have unit norm within :data:`QUAT_NORM_TOL` (they are then normalized, since
-files store a limited number of digits); every other defect raises :class:`InputFileError`
-naming the file and line (CSV) or pose index (JSON/YAML).
+Pose formats (the header's column names choose one; :data:`POSE_FORMATS` has the details)
+    ``x,y,z,qx,qy,qz,qw``    quaternion, columns named, so ``x,y,z,qw,qx,qy,qz`` works too
+    ``m00..m33``             row-major 4x4
+    ``x,y,z,q1,q2,q3,q4``    ABB RAPID: millimetres, ``q1 = w`` (scalar first)
+    ``x,y,z,rx,ry,rz``       Universal Robots: metres, rotation vector (axis times angle, rad)
+    ``X,Y,Z,A,B,C``          KUKA: millimetres, degrees, ``R = Rz(A) Ry(B) Rx(C)``
+    ``X,Y,Z,W,P,R``          Fanuc: millimetres, degrees, fixed XYZ, ``R = Rz(R) Ry(P) Rx(W)``
+    ``x,y,z,roll_deg,pitch_deg,yaw_deg`` (or ``_rad``)  ROS RPY, ``R = Rz(yaw) Ry(pitch) Rx(roll)``
+    ``x,y,z,e1,e2,e3``       Euler angles in the order and unit a comment line states, e.g.
+                             ``# euler: ZYX deg`` (scipy's notation: upper case = intrinsic,
+                             moving axes; lower case = extrinsic, fixed axes), or ``euler=``.
+
+Translations are in metres unless the caller, the file (``units`` key, or a ``# units: mm``
+comment line in a CSV) or the format (ABB, KUKA, Fanuc: millimetres) says otherwise; the caller
+wins.  Every number is checked where it is read: a non-number, NaN, infinity, a quaternion away
+from unit norm, an implausible translation or angle raises :class:`InputFileError` naming the file
+and line (CSV) or pose index (JSON/YAML) and the column.  A header whose quaternion order cannot
+be told (``q0..q3``, or 7 columns without a header) is refused with both orders named.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
+import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,11 +46,56 @@ import numpy as np
 
 from .. import se3
 from ..errors import InputFileError, PoseError
+from ..se3 import QUAT_NORM_TOL  # noqa: F401  (re-exported: the readers' quaternion tolerance)
 
-QUAT_NORM_TOL = 1e-3
 UNITS = {"m": 1.0, "mm": 1e-3}
 POSE_COLS = ("x", "y", "z", "qx", "qy", "qz", "qw")
 MATRIX_COLS = tuple(f"m{i}{j}" for i in range(4) for j in range(4))
+STAMP_COLS = ("stamp", "time", "timestamp")
+ID_COLS = ("id", "station")
+#: Largest plausible angle in a file, in the file's unit (beyond it a number is corrupted).
+MAX_ANGLE = {"deg": 1e5, "rad": 1e3}
+#: Files larger than this (bytes) report progress on a terminal while they are parsed.
+PROGRESS_BYTES = 20_000_000
+
+
+@dataclass(frozen=True)
+class PoseFormat:
+    """A row layout: the column names and how the rotation is written."""
+
+    name: str
+    cols: tuple            # lower-case column names, in the order the converter takes them
+    rotation: str          # "quat_xyzw", "quat_wxyz", "matrix", "rotvec", "euler"
+    euler: str | None = None
+    unit: str = "rad"      # angle unit
+    units: str | None = None     # default translation units of the format
+    doc: str = ""
+
+
+#: The row layouts a header can name, in the order they are tried.
+POSE_FORMATS = (
+    PoseFormat("xyzw", POSE_COLS, "quat_xyzw", doc="x, y, z and a quaternion qx, qy, qz, qw (columns named: any order)"),
+    PoseFormat("matrix", MATRIX_COLS, "matrix", doc="row-major 4x4 m00..m33"),
+    PoseFormat("abb", ("x", "y", "z", "q1", "q2", "q3", "q4"), "quat_wxyz", units="mm",
+               doc="ABB RAPID robtarget: x, y, z in mm, quaternion q1..q4 with q1 = w (scalar first)"),
+    PoseFormat("ur", ("x", "y", "z", "rx", "ry", "rz"), "rotvec", units="m",
+               doc="Universal Robots: x, y, z in m, rotation vector rx, ry, rz (axis times angle, rad)"),
+    PoseFormat("kuka", ("x", "y", "z", "a", "b", "c"), "euler", euler="ZYX", unit="deg", units="mm",
+               doc="KUKA: X, Y, Z in mm, A, B, C in degrees, R = Rz(A) Ry(B) Rx(C)"),
+    PoseFormat("fanuc", ("x", "y", "z", "w", "p", "r"), "euler", euler="xyz", unit="deg", units="mm",
+               doc="Fanuc: X, Y, Z in mm, W, P, R in degrees about fixed X, Y, Z: R = Rz(R) Ry(P) Rx(W)"),
+    PoseFormat("rpy_deg", ("x", "y", "z", "roll_deg", "pitch_deg", "yaw_deg"), "euler", euler="xyz", unit="deg",
+               doc="ROS roll, pitch, yaw in degrees about fixed X, Y, Z: R = Rz(yaw) Ry(pitch) Rx(roll)"),
+    PoseFormat("rpy_rad", ("x", "y", "z", "roll_rad", "pitch_rad", "yaw_rad"), "euler", euler="xyz",
+               doc="ROS roll, pitch, yaw in radians about fixed X, Y, Z: R = Rz(yaw) Ry(pitch) Rx(roll)"),
+    PoseFormat("euler", ("x", "y", "z", "e1", "e2", "e3"), "euler",
+               doc="Euler angles e1, e2, e3 in the sequence and unit of a '# euler: SEQ UNIT' line"),
+)
+_FORMATS = {f.name: f for f in POSE_FORMATS}
+_KNOWN = ("x,y,z,qx,qy,qz,qw; m00..m33; ABB x,y,z,q1,q2,q3,q4; UR x,y,z,rx,ry,rz; KUKA X,Y,Z,A,B,C; "
+          "Fanuc X,Y,Z,W,P,R; x,y,z,roll_deg,pitch_deg,yaw_deg; x,y,z,e1,e2,e3 (docs/io.md)")
+_AMBIGUOUS_QUAT = re.compile(r"^(q|quat|quaternion|rot|r|o|orientation)[_.]?([0-3]|[a-d])$")
+_BOTH_ORDERS = ("x,y,z,qx,qy,qz,qw (scalar last: x, y, z, w) or x,y,z,qw,qx,qy,qz (scalar first: w, x, y, z)")
 
 
 @dataclass
@@ -40,141 +105,387 @@ class PoseFile:
     path: str
     poses: np.ndarray                      # (N, 4, 4), metres
     units: str                             # units the file was written in
-    lines: list = field(default_factory=list)   # CSV line number (or pose index) per pose
+    lines: list = field(default_factory=list)   # CSV line number (or "pose k") per pose
     stamps: np.ndarray | None = None
     ids: list | None = None
+    format: str = "xyzw"                   # the row layout (a POSE_FORMATS name)
 
 
-def _pose_from_quat(vals, where, path) -> np.ndarray:
-    x, y, z, qx, qy, qz, qw = vals
-    q = np.array([qx, qy, qz, qw], dtype=float)
-    n = np.linalg.norm(q)
-    if not np.isfinite(q).all() or abs(n - 1.0) > QUAT_NORM_TOL:
-        raise InputFileError(path, f"quaternion (qx, qy, qz, qw) = {q.tolist()} has norm {n:.6g}, "
-                                   f"not 1 (tolerance {QUAT_NORM_TOL}); is the order x, y, z, w?", where)
-    return se3.make(se3.matrix_from_quat(q / n), [x, y, z])
+def read_text(path) -> str:
+    """The text of a file read as UTF-8 (a byte-order mark is dropped).
+
+    Raises :class:`InputFileError` naming the line and column of the first byte that is not
+    UTF-8 (also inside comments), of a NUL byte (a binary file), or when the file cannot be read.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise InputFileError(path, f"cannot read: {e.strerror or e}") from None
+    try:
+        text = data.decode("utf-8-sig")
+        bad = text.find("\x00")
+    except UnicodeDecodeError as e:
+        bad, what = e.start, f"byte 0x{data[e.start]:02x} is not UTF-8 text (save the file as UTF-8)"
+    else:
+        if bad < 0:
+            return text
+        data, what = text.encode(), "NUL byte: this is a binary file, not text"
+        bad = len(text[:bad].encode())
+    line = data.count(b"\n", 0, bad) + 1
+    col = bad - (data.rfind(b"\n", 0, bad) + 1) + 1
+    raise InputFileError(path, f"column {col}: {what}", line)
+
+
+def _is_number(tok: str) -> bool:
+    try:
+        float(tok)
+        return True
+    except ValueError:
+        return False
 
 
 def _number(tok: str, path, line, col) -> float:
     try:
-        return float(tok)
+        v = float(tok)
     except ValueError:
         raise InputFileError(path, f"column {col!r}: {tok.strip()!r} is not a number", line) from None
+    if not np.isfinite(v):
+        raise InputFileError(path, f"column {col!r}: {tok.strip()!r} is not a finite number", line)
+    return v
 
 
-def _read_csv(path: Path) -> tuple[list, list, list, list]:
-    text = path.read_text()
-    rows = []
-    for lineno, raw in enumerate(text.splitlines(), 1):
+def _value(v, path, where: str, key) -> float:
+    """A number from a parsed JSON/YAML document (bool and strings refused, overflow caught)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputFileError(path, f"{where}, {key}: {v!r} is not a number")
+    try:
+        f = float(v)
+    except OverflowError:
+        raise InputFileError(path, f"{where}, {key}: {str(v)[:20]}... ({len(str(v))} digits) is too large") from None
+    if not np.isfinite(f):
+        raise InputFileError(path, f"{where}, {key}: {v!r} is not a finite number")
+    return f
+
+
+def _directives(comment: str, found: dict) -> None:
+    """``# units: mm`` and ``# euler: ZYX deg`` lines before the header."""
+    m = re.match(r"^\s*(units|euler)\s*[:=]\s*(.+?)\s*$", comment, re.IGNORECASE)
+    if m:
+        found[m.group(1).lower()] = m.group(2)
+
+
+def parse_euler(spec: str, where) -> tuple[str, str]:
+    """``"ZYX deg"`` -> ``("ZYX", "deg")``: a scipy Euler sequence and ``deg``/``rad``."""
+    parts = str(spec).replace(",", " ").split()
+    if len(parts) != 2 or not re.fullmatch(r"[xyz]{3}|[XYZ]{3}", parts[0]) or parts[1].lower() not in (
+            "deg", "rad", "degrees", "radians"):
+        raise InputFileError(where, f"euler {spec!r}: expected a sequence and a unit, e.g. 'ZYX deg' (upper case: "
+                                    "intrinsic, moving axes; lower case: extrinsic, fixed axes) or 'xyz rad'")
+    seq = parts[0]
+    if seq[0] == seq[1] or seq[1] == seq[2]:
+        raise InputFileError(where, f"euler {spec!r}: consecutive axes must differ")
+    return seq, parts[1].lower()[:3]
+
+
+def _choose_format(cols: list, path, line, euler) -> PoseFormat:
+    """The pose format a header (lower-case names) or a pose mapping's keys select."""
+    have = set(cols)
+    for f in POSE_FORMATS:
+        if set(f.cols) <= have:
+            if f.name == "euler":
+                if euler is None:
+                    raise InputFileError(path, "columns e1, e2, e3 need their Euler sequence and unit: add a line "
+                                               "'# euler: ZYX deg' before the header (or pass euler='ZYX deg')", line)
+                seq, unit = parse_euler(euler, path)
+                return PoseFormat("euler", f.cols, "euler", euler=seq, unit=unit, doc=f"Euler {seq} {unit}")
+            return f
+    if {"x", "y", "z"} <= have:
+        quat = [c for c in cols if _AMBIGUOUS_QUAT.match(c)]
+        if len(quat) == 4:
+            raise InputFileError(path, f"quaternion columns {','.join(quat)} do not say the order: name them "
+                                       f"{_BOTH_ORDERS}", line)
+        if {"roll", "pitch", "yaw"} <= have:
+            raise InputFileError(path, "roll, pitch, yaw need their unit: name the columns roll_deg,pitch_deg,yaw_deg "
+                                       "or roll_rad,pitch_rad,yaw_rad (R = Rz(yaw) Ry(pitch) Rx(roll))", line)
+    raise InputFileError(path, f"header {','.join(cols)} names no known pose layout: {_KNOWN}", line)
+
+
+def _scan_head(text: str):
+    """Line number, text and end offset of the first row with content; directives before it."""
+    pos, lineno, found = 0, 0, {}
+    n = len(text)
+    while pos < n:
+        end = text.find("\n", pos)
+        end = n if end < 0 else end
+        lineno += 1
+        raw = text[pos:end]
+        s, _, comment = raw.partition("#")
+        if s.strip():
+            return lineno, s.strip(), pos, end + 1, found
+        if comment:
+            _directives(comment, found)
+        pos = end + 1
+    return None, None, n, n, found
+
+
+def _slow_rows(body: str, first_line: int, width: int, usecols: list, names: list, path, id_col):
+    """The exact line-by-line parser: a table of the used columns, the line numbers, the ids.
+
+    Raises at the first line with a wrong column count or a token that is not a finite number.
+    """
+    table, lines, ids = [], [], []
+    for k, raw in enumerate(body.splitlines()):
+        lineno = first_line + k
         s = raw.split("#", 1)[0].strip()
-        if s:
-            rows.append((lineno, next(csv.reader([s], skipinitialspace=True))))
-    if not rows:
-        raise InputFileError(path, "no poses found (the file is empty or all comments)")
-    first = [c.strip().lower() for c in rows[0][1]]
-
-    def is_number(tok):
-        try:
-            float(tok)
-            return True
-        except ValueError:
-            return False
-
-    header = None if all(is_number(c) for c in first) else first
-    body = rows[1:] if header else rows
-    if header is not None:
-        cols = set(header)
-        if set(POSE_COLS) <= cols:
-            kind, need = "quat", POSE_COLS
-        elif set(MATRIX_COLS) <= cols:
-            kind, need = "matrix", MATRIX_COLS
-        else:
-            raise InputFileError(path, f"header {','.join(header)} names neither x,y,z,qx,qy,qz,qw "
-                                       "nor m00..m33 columns", rows[0][0])
-        idx = [header.index(c) for c in need]
-    else:
-        kind, idx = "matrix", list(range(16))
-        if len(first) != 16:
-            raise InputFileError(path, f"a CSV without header must have 16 numbers per row (row-major 4x4), "
-                                       f"found {len(first)}; add a header x,y,z,qx,qy,qz,qw for quaternion rows",
-                                 rows[0][0])
-    poses, lines, stamps, ids = [], [], [], []
-    stamp_col = next((header.index(c) for c in ("stamp", "time", "timestamp") if header and c in header), None)
-    id_col = next((header.index(c) for c in ("id", "station") if header and c in header), None)
-    width = len(header) if header else 16
-    for lineno, row in body:
+        if not s:
+            continue
+        row = next(csv.reader([s], skipinitialspace=True))
         if len(row) != width:
             raise InputFileError(path, f"expected {width} columns, found {len(row)}", lineno)
-        names = header or [f"column {k + 1}" for k in range(16)]
-        vals = [_number(row[k], path, lineno, names[k]) for k in idx]
-        if kind == "quat":
-            poses.append(_pose_from_quat(vals, lineno, path))
-        else:
-            poses.append(np.array(vals, dtype=float).reshape(4, 4))
+        table.append([_number(row[c], path, lineno, names[c]) for c in usecols])
         lines.append(lineno)
-        if stamp_col is not None:
-            stamps.append(_number(row[stamp_col], path, lineno, header[stamp_col]))
         if id_col is not None:
             ids.append(row[id_col].strip())
-    return poses, lines, stamps, ids
+    return np.array(table, dtype=float).reshape(-1, len(usecols)), lines, ids
+
+
+def _fast_rows(body: str, width: int, usecols: list):
+    """The table of the used columns in one vectorized pass, or None when the body needs the
+    exact parser (comments, quotes, blank lines, a wrong column count, a bad number)."""
+    if "#" in body or '"' in body:
+        return None
+    b = np.frombuffer(body.encode(), dtype=np.uint8)
+    if b.size == 0:
+        return None
+    ends = np.flatnonzero(b == 10)
+    if ends.size == 0 or ends[-1] != b.size - 1:
+        ends = np.append(ends, b.size)
+    commas = np.searchsorted(np.flatnonzero(b == 44), ends)
+    del b
+    if not (np.diff(commas, prepend=0) == width - 1).all():
+        return None
+    try:
+        a = np.loadtxt(io.StringIO(body), delimiter=",", usecols=usecols, dtype=float, ndmin=2)
+    except ValueError:
+        return None
+    if a.shape[0] != ends.size or not np.isfinite(a).all():
+        return None
+    return a
+
+
+def _progress(label: str, size: int):
+    """A one-line progress note on a terminal for large files (no dependency)."""
+    if size < PROGRESS_BYTES or not sys.stderr.isatty():
+        return lambda msg: None
+    return lambda msg: print(f"\r{label}: {msg}\033[K", end="" if msg != "done" else "\n", file=sys.stderr, flush=True)
+
+
+def _read_csv(path: Path, euler=None) -> tuple:
+    text = read_text(path)
+    note = _progress(f"reading {path.name}", len(text))
+    note("parsing")
+    head_line, head, head_start, body_start, found = _scan_head(text)
+    if head is None:
+        raise InputFileError(path, "no poses found (the file is empty or all comments)")
+    first = [c.strip().lower() for c in next(csv.reader([head], skipinitialspace=True))]
+    numeric = [_is_number(c) for c in first]
+    if any(numeric) and not all(numeric):
+        bad = next(c for c, ok in zip(first, numeric) if not ok)
+        raise InputFileError(path, f"the first row holds numbers, so it is data, not a header, but {bad!r} is not "
+                                   "a number", head_line)
+    header = None if all(numeric) else first
+    if header is not None:
+        if len(set(header)) != len(header):
+            dup = next(c for c in header if header.count(c) > 1)
+            raise InputFileError(path, f"header names column {dup!r} twice", head_line)
+        fmt = _choose_format(header, path, head_line, euler or found.get("euler"))
+        names = header
+        body, body_line = text[body_start:], head_line + 1
+        width = len(header)
+    else:
+        if len(first) != 16:
+            hint = (f"the quaternion order cannot be told without a header: add one, {_BOTH_ORDERS}" if len(first) == 7
+                    else "add a header naming the columns, e.g. x,y,z,qx,qy,qz,qw (see the pose formats in docs/io.md)")
+            raise InputFileError(path, f"a CSV without header must have 16 numbers per row (row-major 4x4), found "
+                                       f"{len(first)}; {hint}", head_line)
+        fmt, names, width = _FORMATS["matrix"], [f"column {k + 1}" for k in range(16)], 16
+        body, body_line = text[head_start:], head_line
+    usecols = [names.index(c) for c in fmt.cols] if header is not None else list(range(16))
+    stamp_col = next((header.index(c) for c in STAMP_COLS if header and c in header), None)
+    id_col = next((header.index(c) for c in ID_COLS if header and c in header), None)
+    if stamp_col is not None:
+        usecols.append(stamp_col)
+    del text
+    table = _fast_rows(body, width, usecols)
+    if table is not None:
+        lines = range(body_line, body_line + len(table))
+        ids = [ln.split(",")[id_col].strip() for ln in body.splitlines()] if id_col is not None else []
+    else:
+        table, lines, ids = _slow_rows(body, body_line, width, usecols, names, path, id_col)
+    if len(table) == 0:
+        raise InputFileError(path, "the header is not followed by any pose row", head_line)
+    note(f"{len(table)} rows parsed")
+    names_used = [names[c] for c in usecols]
+    stamps = table[:, -1].copy() if stamp_col is not None else None
+    T = _rows_to_poses(table[:, :len(fmt.cols)], fmt, names_used, path, lines)
+    note("done")
+    return T, lines, stamps, ids, fmt, found.get("units")
+
+
+def _rows_to_poses(a: np.ndarray, fmt: PoseFormat, names: list, path, lines) -> np.ndarray:
+    """Poses ``(N, 4, 4)`` (file units) from a finite table in the columns of ``fmt``."""
+    from scipy.spatial.transform import Rotation
+
+    def fail(k, msg):
+        where = lines[k] if isinstance(lines[k], int) else None
+        prefix = "" if where is not None else f"{lines[k]}: "
+        raise InputFileError(path, prefix + msg, where)
+
+    bad = ~np.isfinite(a)
+    if bad.any():                       # the structured readers check each value; this is a backstop
+        k, c = (int(v) for v in np.argwhere(bad)[0])
+        fail(k, f"column {names[c]!r}: {a[k, c]} is not a finite number")
+    if fmt.rotation == "matrix":
+        return a.reshape(-1, 4, 4).copy()
+    t = a[:, :3]
+    if fmt.rotation in ("quat_xyzw", "quat_wxyz"):
+        try:
+            return se3.poses_from_quat_rows(a, scalar_first=fmt.rotation == "quat_wxyz")
+        except PoseError as e:
+            q = ",".join(names[3:7])
+            hint = ""
+            if "norm" in e.defect and fmt.name == "xyzw":
+                hint = f"; the columns are {q}: check that the values are in that order"
+            fail(e.index, f"{e.defect}{hint}")
+    ang = a[:, 3:6]
+    limit = MAX_ANGLE[fmt.unit]
+    big = np.abs(ang) > limit
+    if big.any():
+        k, c = (int(v) for v in np.argwhere(big)[0])
+        fail(k, f"column {names[3 + c]!r}: angle {ang[k, c]:g} {fmt.unit} is implausibly large (beyond {limit:g})")
+    if fmt.rotation == "rotvec":
+        R = Rotation.from_rotvec(ang).as_matrix()
+    else:
+        R = Rotation.from_euler(fmt.euler, ang, degrees=fmt.unit == "deg").as_matrix()
+    return se3.make(R, t)
 
 
 def load_structured(path: Path):
     """Parse a JSON (by extension) or YAML file; a parse error names the file (and the parser's
     line and column)."""
-    text = path.read_text()
+    text = read_text(path)
     try:
         if path.suffix.lower() == ".json":
             return json.loads(text)
         import yaml
 
         return yaml.safe_load(text)
+    except InputFileError:
+        raise
+    except RecursionError:
+        raise InputFileError(path, "cannot parse: nested too deeply") from None
     except Exception as e:  # the parsers' messages carry line numbers
         raise InputFileError(path, f"cannot parse: {e}") from None
 
 
-def _read_structured(path: Path) -> tuple[list, list, str | None]:
+def _numbers(m, path, where: str) -> list:
+    """16 numbers of a 4x4 nested list or flat list, each checked."""
+    flat = []
+    if not isinstance(m, list):
+        raise InputFileError(path, f"{where}: expected a mapping of pose keys, a 'matrix', or a 4x4 list, got {m!r:.60}")
+    for i, row in enumerate(m):
+        if isinstance(row, list):
+            for j, v in enumerate(row):
+                flat.append(_value(v, path, where, f"element [{i}][{j}]"))
+        else:
+            flat.append(_value(row, path, where, f"element {i}"))
+        if len(flat) > 16:
+            break
+    if len(flat) != 16 or (isinstance(m[0], list) and (len(m) != 4 or any(len(r) != 4 for r in m if isinstance(r, list)))):
+        raise InputFileError(path, f"{where}: a matrix needs 16 numbers (4x4 row-major), found {len(flat)}")
+    return flat
+
+
+def _read_structured(path: Path, euler=None) -> tuple:
     data = load_structured(path)
     units = None
     if isinstance(data, dict):
         units = data.get("units")
         if "poses" not in data:
+            if "transformation" in data and "eye_on_hand" in data:
+                raise InputFileError(path, "this is an easy_handeye calibration (one transform), not a list of "
+                                           "poses; read it with handeye.io.read_export(path, 'easy_handeye')")
             raise InputFileError(path, "expected a list of poses or a mapping with a 'poses' list")
+        euler = euler or data.get("euler")
         data = data["poses"]
     if not isinstance(data, list) or not data:
         raise InputFileError(path, "no poses found: 'poses' must be a non-empty list")
-    poses = []
+    first = data[0]
+    fmt = None
+    if isinstance(first, dict) and "matrix" not in first:
+        keys = [str(k).lower() for k in first]
+        fmt = _choose_format(keys, f"{path} (pose 0)", None, euler)
+    rows, stamps, ids = [], [], []
     for k, p in enumerate(data):
         where = f"pose {k}"
-        try:
-            if isinstance(p, dict) and set(POSE_COLS) <= set(p):
-                poses.append(_pose_from_quat([float(p[c]) for c in POSE_COLS], None, f"{path} ({where})"))
-                continue
+        if fmt is not None:
+            if not isinstance(p, dict):
+                raise InputFileError(path, f"{where}: expected a mapping with keys {','.join(fmt.cols)} like pose 0, "
+                                           f"got {p!r:.60}")
+            low = {str(key).lower(): v for key, v in p.items()}
+            missing = [c for c in fmt.cols if c not in low]
+            if missing:
+                raise InputFileError(path, f"{where}: missing key(s) {','.join(missing)} (pose 0 has "
+                                           f"{','.join(fmt.cols)})")
+            rows.append([_value(low[c], path, where, f"key {c!r}") for c in fmt.cols])
+            st = next((c for c in STAMP_COLS if c in low), None)
+            if st is not None:
+                stamps.append(_value(low[st], path, where, f"key {st!r}"))
+            if "id" in low:
+                ids.append(str(low["id"]))
+        else:
             m = p["matrix"] if isinstance(p, dict) and "matrix" in p else p
-            arr = np.asarray(m, dtype=float)
-        except InputFileError:
-            raise
-        except (TypeError, ValueError, KeyError):
-            raise InputFileError(path, f"{where}: expected keys x,y,z,qx,qy,qz,qw, a 'matrix', or a 4x4 list") from None
-        if arr.size != 16:
-            raise InputFileError(path, f"{where}: a matrix needs 16 numbers, found {arr.size}")
-        poses.append(arr.reshape(4, 4))
-    return poses, [f"pose {k}" for k in range(len(poses))], units
+            rows.append(_numbers(m, path, where))
+    if stamps and len(stamps) != len(rows):
+        raise InputFileError(path, f"{len(stamps)} of {len(rows)} poses have a stamp: give every pose one, or none")
+    lines = [f"pose {k}" for k in range(len(rows))]
+    a = np.array(rows, dtype=float)
+    fmt = fmt or _FORMATS["matrix"]
+    T = _rows_to_poses(a, fmt, list(fmt.cols), path, lines)
+    return T, lines, units, np.array(stamps) if stamps else None, ids, fmt
 
 
-def read_poses(path, *, units: str | None = None, name: str = "poses", orthonormalize: bool = False) -> PoseFile:
+def _check_units(path, units, what="units") -> str | None:
+    if units is None:
+        return None
+    if not isinstance(units, str) or units not in UNITS:
+        raise InputFileError(path, f"{what} {units!r} not understood; use 'm' or 'mm'")
+    return units
+
+
+def read_poses(path, *, units: str | None = None, name: str = "poses", orthonormalize: bool = False,
+               euler: str | None = None) -> PoseFile:
     """Read a pose file (CSV, JSON or YAML by extension) into validated poses in metres.
 
     Parameters
     ----------
     path : str or Path
     units : {"m", "mm"} or None
-        Units of the file's translations.  A ``units`` key in a JSON/YAML file is used when
-        this is None, and must agree with it otherwise.
+        Units of the file's translations.  A ``units`` key in a JSON/YAML file (``# units:``
+        line in a CSV) is used when this is None, and must agree with it otherwise; then the
+        format's own units (ABB, KUKA, Fanuc: mm); then metres.
     name : str
         What the poses are (``"base_T_gripper"``), for error messages.
     orthonormalize : bool
         Opt-in repair of slightly non-orthonormal matrices.
+    euler : str, optional
+        Euler sequence and unit of ``e1, e2, e3`` columns, e.g. ``"ZYX deg"``.
+
+    Raises
+    ------
+    InputFileError
+        Naming the file, the line (CSV) or pose index (JSON/YAML), and the column.
     """
     path = Path(path)
     if not path.exists():
@@ -182,21 +493,19 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
     if path.is_dir():
         raise InputFileError(path, "is a directory, expected a pose file")
     suffix = path.suffix.lower()
-    stamps, ids, file_units = [], [], None
+    stamps, ids, file_units = None, [], None
     if suffix in (".json", ".yaml", ".yml"):
-        poses, lines, file_units = _read_structured(path)
+        T, lines, file_units, stamps, ids, fmt = _read_structured(path, euler)
     elif suffix in (".csv", ".txt"):
-        poses, lines, stamps, ids = _read_csv(path)
+        T, lines, stamps, ids, fmt, file_units = _read_csv(path, euler)
     else:
         raise InputFileError(path, f"unknown pose file type {suffix!r}; use .csv, .json, .yaml or .yml")
-    if file_units is not None and file_units not in UNITS:
-        raise InputFileError(path, f"units {file_units!r} not understood; use 'm' or 'mm'")
-    if units is not None and units not in UNITS:
-        raise InputFileError(path, f"units {units!r} not understood; use 'm' or 'mm'")
+    file_units = _check_units(path, file_units, "the file's units")
+    units = _check_units(path, units)
     if units is not None and file_units is not None and units != file_units:
         raise InputFileError(path, f"the file says units {file_units!r} but {units!r} was requested")
-    u = file_units or units or "m"
-    T = np.stack(poses)
+    u = units or file_units or fmt.units or "m"
+    T[:, :3, 3] *= UNITS[u]
     try:
         T = se3.check_poses(T, name, orthonormalize=orthonormalize)
     except PoseError as e:
@@ -204,5 +513,15 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
         if isinstance(where, int):
             raise InputFileError(path, f"{name}: {e.defect}", where) from None
         raise InputFileError(path, f"{name} {where or ''}: {e.defect}".replace(" :", ":")) from None
-    T[:, :3, 3] *= UNITS[u]
-    return PoseFile(str(path), T, u, lines, np.array(stamps) if stamps else None, ids or None)
+    if stamps is not None:
+        bad = np.abs(stamps) > MAX_STAMP
+        if bad.any():
+            k = int(np.argmax(bad))
+            where = lines[k] if isinstance(lines[k], int) else None
+            raise InputFileError(path, f"stamp {stamps[k]:g} is not in seconds (beyond {MAX_STAMP:g} s; "
+                                       "nanoseconds?)", where)
+    return PoseFile(str(path), T, u, lines, stamps, ids or None, fmt.name)
+
+
+#: Largest plausible stamp in seconds (about 3000 years after 1970; ns stamps are beyond it).
+MAX_STAMP = 1e11

@@ -18,6 +18,7 @@ ViSP pose-vector YAML
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +27,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from .. import se3
 from ..errors import HandEyeError, InputFileError, PoseError
-from .poses import QUAT_NORM_TOL, UNITS, read_poses
+from .poses import MAX_ANGLE, MAX_STAMP, UNITS, _number, _value, read_poses, read_text
 
 
 @dataclass
@@ -72,17 +73,28 @@ def interpolate(stamps, poses, t, *, name: str = "poses") -> np.ndarray:
 def _finish(stamps, poses, path, name, lines, units="m") -> Trajectory:
     """Validate, sort by time, reject duplicate stamps, scale to metres."""
     stamps = np.asarray(stamps, dtype=float)
-    T = np.asarray(poses, dtype=float)
+    T = np.array(poses, dtype=float)
     if len(stamps) == 0:
         raise InputFileError(path, f"{name}: no poses found")
-    if not np.isfinite(stamps).all():
-        k = int(np.argmax(~np.isfinite(stamps)))
-        raise InputFileError(path, f"{name}: stamp {stamps[k]} is not finite", lines[k] if lines else None)
+
+    def line(k):
+        return lines[k] if lines and isinstance(lines[k], int) else None
+
+    def label(k):
+        return "" if not lines or isinstance(lines[k], int) else f"{lines[k]}: "
+
+    bad = ~np.isfinite(stamps) | (np.abs(stamps) > MAX_STAMP)
+    if bad.any():
+        k = int(np.argmax(bad))
+        why = "is not finite" if not np.isfinite(stamps[k]) else f"is not in seconds (beyond {MAX_STAMP:g} s; nanoseconds?)"
+        raise InputFileError(path, f"{label(k)}{name}: stamp {stamps[k]} {why}", line(k))
+    T[:, :3, 3] *= UNITS[units]
     try:
         T = se3.check_poses(T, name)
     except PoseError as e:
-        where = lines[e.index] if isinstance(e.index, int) and lines else None
-        raise InputFileError(path, f"{name}: {e.defect}", where if isinstance(where, int) else None) from None
+        k = e.index if isinstance(e.index, int) else None
+        raise InputFileError(path, f"{label(k) if k is not None else ''}{name}: {e.defect}",
+                             line(k) if k is not None else None) from None
     order = np.argsort(stamps, kind="stable")
     stamps, T = stamps[order], T[order]
     lines = [lines[k] for k in order] if lines else []
@@ -91,15 +103,48 @@ def _finish(stamps, poses, path, name, lines, units="m") -> Trajectory:
         k = int(dup[0]) + 1
         raise InputFileError(path, f"{name}: stamp {stamps[k]!r} occurs twice; stamps must be unique",
                              lines[k] if lines and isinstance(lines[k], int) else None)
-    T[:, :3, 3] *= UNITS[units]
     return Trajectory(stamps, T, str(path), name, lines)
 
 
 def _check_units(path, units) -> str:
     u = units or "m"
-    if u not in UNITS:
+    if not isinstance(u, str) or u not in UNITS:
         raise InputFileError(path, f"units {u!r} not understood; use 'm' or 'mm'")
     return u
+
+
+TUM_COLS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
+
+
+def _tum_table(text: str, path):
+    """Rows of 8 finite numbers and their line numbers: one vectorized pass when the body has no
+    comments, commas or blank lines, else (or to name a bad line) the exact line parser."""
+    import io
+
+    from .poses import _scan_head
+
+    first, _, start, _, _ = _scan_head(text)
+    if first is None:
+        raise InputFileError(path, "no poses found (the file is empty or all comments)")
+    body = text[start:]
+    if "#" not in body and "," not in body and "\n\n" not in body.rstrip("\n"):
+        try:
+            a = np.loadtxt(io.StringIO(body), dtype=float, ndmin=2)
+        except ValueError:
+            a = None
+        if a is not None and a.shape[1] == 8 and np.isfinite(a).all() and \
+                len(a) == body.rstrip("\n").count("\n") + 1:
+            return a, range(first, first + len(a))
+    rows, lines = [], []
+    for lineno, raw in enumerate(body.splitlines(), first):
+        s = raw.split("#", 1)[0].replace(",", " ").split()
+        if not s:
+            continue
+        if len(s) != 8:
+            raise InputFileError(path, f"a TUM line has 8 numbers (t x y z qx qy qz qw), found {len(s)}", lineno)
+        rows.append([_number(v, path, lineno, c) for v, c in zip(s, TUM_COLS)])
+        lines.append(lineno)
+    return np.array(rows, dtype=float), lines
 
 
 def read_tum(path, *, units: str | None = None, name: str = "poses") -> Trajectory:
@@ -108,30 +153,11 @@ def read_tum(path, *, units: str | None = None, name: str = "poses") -> Trajecto
     if not path.is_file():
         raise InputFileError(path, "no such file")
     u = _check_units(path, units)
-    rows, lines = [], []
-    for lineno, raw in enumerate(path.read_text().splitlines(), 1):
-        s = raw.split("#", 1)[0].replace(",", " ").split()
-        if not s:
-            continue
-        if len(s) != 8:
-            raise InputFileError(path, f"a TUM line has 8 numbers (t x y z qx qy qz qw), found {len(s)}", lineno)
-        try:
-            rows.append([float(v) for v in s])
-        except ValueError:
-            bad = next(v for v in s if not _is_float(v))
-            raise InputFileError(path, f"{bad!r} is not a number", lineno) from None
-        lines.append(lineno)
-    if not rows:
-        raise InputFileError(path, "no poses found (the file is empty or all comments)")
-    a = np.array(rows)
-    q = a[:, 4:8]
-    n = np.linalg.norm(q, axis=1)
-    bad = np.abs(n - 1.0) > QUAT_NORM_TOL
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise InputFileError(path, f"quaternion (qx, qy, qz, qw) = {q[k].tolist()} has norm {n[k]:.6g}, not 1; "
-                                   "TUM lines are t x y z qx qy qz qw", lines[k])
-    T = se3.make(se3.matrix_from_quat(q / n[:, None]), a[:, 1:4])
+    a, lines = _tum_table(read_text(path), path)
+    try:
+        T = se3.poses_from_quat_rows(a[:, 1:], name)
+    except PoseError as e:
+        raise InputFileError(path, f"{e.defect}; TUM lines are t x y z qx qy qz qw", lines[e.index]) from None
     return _finish(a[:, 0], T, path, name, lines, u)
 
 
@@ -143,6 +169,27 @@ def _is_float(v) -> bool:
         return False
 
 
+def _visp_rows(data, path) -> np.ndarray:
+    """ViSP ``data:`` as rows of 6 checked numbers (a 6x1 column is one pose)."""
+    if not isinstance(data, list) or not data:
+        raise InputFileError(path, "'data' must be rows of 6 numbers [tx, ty, tz, tux, tuy, tuz]")
+    if all(isinstance(r, list) and len(r) == 1 for r in data) and len(data) == 6:
+        data = [[r[0] for r in data]]          # vpPoseVector::saveYAML: one pose as a column
+    elif not isinstance(data[0], list):
+        data = [data]
+    rows = []
+    for k, r in enumerate(data):
+        if not isinstance(r, list) or len(r) != 6:
+            raise InputFileError(path, f"data row {k}: 'data' must be rows of 6 numbers [tx, ty, tz, tux, tuy, tuz], got {r!r:.60}")
+        rows.append([_value(v, path, f"data row {k}", c) for v, c in zip(r, ("tx", "ty", "tz", "tux", "tuy", "tuz"))])
+    a = np.array(rows, dtype=float)
+    n = np.linalg.norm(a[:, 3:], axis=1)
+    if (n > MAX_ANGLE["rad"]).any():
+        k = int(np.argmax(n > MAX_ANGLE["rad"]))
+        raise InputFileError(path, f"data row {k}: theta-u angle {n[k]:g} rad is implausibly large")
+    return a
+
+
 def read_visp(path, *, units: str | None = None, name: str = "poses") -> Trajectory:
     """Read ViSP pose-vector YAML (``data:`` rows ``[tx, ty, tz, tux, tuy, tuz]``, theta-u in radians)."""
     import yaml
@@ -152,35 +199,78 @@ def read_visp(path, *, units: str | None = None, name: str = "poses") -> Traject
         raise InputFileError(path, "no such file")
     u = _check_units(path, units)
     try:
-        doc = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
+        doc = yaml.safe_load(read_text(path))
+    except (yaml.YAMLError, RecursionError) as e:
         raise InputFileError(path, f"cannot parse: {e}") from None
     if not isinstance(doc, dict) or "data" not in doc:
         raise InputFileError(path, "a ViSP pose-vector file needs a 'data:' key")
-    try:
-        data = np.asarray(doc["data"], dtype=float)
-    except (TypeError, ValueError):
-        raise InputFileError(path, "'data' must be rows of 6 numbers [tx, ty, tz, tux, tuy, tuz]") from None
-    if data.ndim == 2 and data.shape == (6, 1):      # vpPoseVector::saveYAML: one pose as a column
-        data = data.T
-    if data.ndim == 1 and data.size == 6:
-        data = data[None]
-    if data.ndim != 2 or data.shape[1] != 6:
-        raise InputFileError(path, f"'data' must be rows of 6 numbers [tx, ty, tz, tux, tuy, tuz], got shape {data.shape}")
-    if not np.isfinite(data).all():
-        k = int(np.argmax(~np.isfinite(data).all(axis=1)))
-        raise InputFileError(path, f"data row {k} contains NaN or infinity")
+    data = _visp_rows(doc["data"], path)
     T = se3.make(Rotation.from_rotvec(data[:, 3:]).as_matrix(), data[:, :3])
-    stamps = doc.get("stamps", np.arange(len(data), dtype=float))
-    if len(stamps) != len(data):
-        raise InputFileError(path, f"'stamps' has {len(stamps)} entries for {len(data)} data rows")
+    stamps = doc.get("stamps")
+    if stamps is None:
+        stamps = np.arange(len(data), dtype=float)
+    else:
+        if not isinstance(stamps, list):
+            raise InputFileError(path, f"'stamps' must be a list of numbers (seconds), one per data row, got {stamps!r:.40}")
+        if len(stamps) != len(data):
+            raise InputFileError(path, f"'stamps' has {len(stamps)} entries for {len(data)} data rows")
+        stamps = [_value(v, path, f"stamps[{k}]", "stamp") for k, v in enumerate(stamps)]
     return _finish(stamps, T, path, name, [f"data row {k}" for k in range(len(data))], u)
+
+
+def _natural_key(p: Path):
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.name)]
+
+
+def visp_series_files(spec) -> list:
+    """The files of ViSP's one-file-per-station pose vectors (``pose_fPe_1.yaml``, ...), given as a
+    directory or a glob, sorted by their number (``pose_10`` after ``pose_9``)."""
+    import glob
+
+    spec = str(spec)
+    p = Path(spec)
+    if p.is_dir():
+        files = sorted([f for f in p.iterdir() if f.suffix.lower() in (".yaml", ".yml") and f.is_file()],
+                       key=_natural_key)
+        prefixes = sorted({re.sub(r"\d+", "#", f.stem) for f in files})
+        if len(prefixes) > 1:
+            raise InputFileError(p, f"the directory holds pose files of several kinds ({', '.join(prefixes)}); "
+                                    f"give a glob such as '{p / (prefixes[0].replace('#', '*') + '.yaml')}'")
+    else:
+        files = sorted((Path(f) for f in glob.glob(spec) if Path(f).is_file()), key=_natural_key)
+    if not files:
+        raise InputFileError(spec, "no ViSP pose files match (a directory or a glob such as 'data/pose_fPe_*.yaml')")
+    nums = [re.findall(r"\d+", f.stem) for f in files]
+    if all(nums):
+        last = [int(n[-1]) for n in nums]
+        dup = [f.name for f, n in zip(files, last) if last.count(n) > 1]
+        if dup:
+            raise InputFileError(spec, f"files {', '.join(dup[:4])} carry the same station number")
+    return files
+
+
+def read_visp_series(spec, *, units: str | None = None, name: str = "poses") -> np.ndarray:
+    """Station poses ``(N, 4, 4)`` from ViSP pose-vector files, one per station (see
+    :func:`visp_series_files`), in the order of their numbers."""
+    poses = []
+    for f in visp_series_files(spec):
+        traj = read_visp(f, units=units, name=name)
+        if len(traj) != 1:
+            raise InputFileError(f, f"holds {len(traj)} poses; a one-file-per-station series needs one per file")
+        poses.append(traj.poses[0])
+    return np.stack(poses)
+
+
+def is_series(path) -> bool:
+    """A directory or a glob pattern that is not itself a file."""
+    p = Path(str(path))
+    return p.is_dir() or (not p.exists() and any(ch in str(path) for ch in "*?["))
 
 
 def _looks_like_visp(path: Path) -> bool:
     if path.suffix.lower() not in (".yaml", ".yml"):
         return False
-    head = path.read_text()[:4000]
+    head = read_text(path)[:4000]
     return any(line.startswith("data:") for line in head.splitlines()) and "poses:" not in head
 
 
@@ -189,11 +279,11 @@ def _looks_like_tum(path: Path) -> bool:
         return True
     if path.suffix.lower() != ".txt":
         return False
-    for raw in path.read_text().splitlines():
-        s = raw.split("#", 1)[0].split()
-        if s:
-            return len(s) == 8 and all(_is_float(v) for v in s)
-    return False
+    from .poses import _scan_head
+
+    _, first, _, _, _ = _scan_head(read_text(path)[:100_000])
+    s = (first or "").split()
+    return len(s) == 8 and all(_is_float(v) for v in s)
 
 
 def read_trajectory(path, *, units: str | None = None, name: str = "poses", format: str | None = None) -> Trajectory:
@@ -217,9 +307,7 @@ def read_trajectory(path, *, units: str | None = None, name: str = "poses", form
     if pf.stamps is None:
         raise InputFileError(path, f"{name}: no 'stamp' column; time alignment needs stamped poses "
                                    "(or give stations, one row per station, without --sync)")
-    T = pf.poses.copy()
-    T[:, :3, 3] /= UNITS[pf.units]      # _finish scales again
-    return _finish(pf.stamps, T, path, name, pf.lines, pf.units)
+    return _finish(pf.stamps, pf.poses, path, name, pf.lines, "m")
 
 
 def write_tum(path, traj: Trajectory) -> None:
@@ -239,6 +327,8 @@ def read_stations(path, *, units: str | None = None, name: str = "poses", orthon
     TUM and ViSP pose-vector files are accepted as station lists too (TUM rows in stamp
     order); everything else goes to :func:`handeye.io.read_poses`.
     """
+    if is_series(path):
+        return read_visp_series(path, units=units, name=name)
     path = Path(path)
     if path.is_file() and (_looks_like_tum(path) or _looks_like_visp(path)):
         return read_trajectory(path, units=units, name=name).poses
