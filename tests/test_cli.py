@@ -184,11 +184,12 @@ def test_estimation_options(data, tmp_path, capsys):
     code, out, err = run(capsys, *base, "--robust", "--robot-noise", "0.01", "0.1", "--sensor-noise", "0.05", "0.5", "2")
     assert code == 0, err
     assert "robust:" in out and "0 of 8 stations rejected" in out
-    for bad, match in ((["--robot-noise", "0.01", "0.1"], "give both"),
-                       (["--robot-noise", "0.01", "0.1", "--sensor-noise", "0.1"], "ROT_DEG LATERAL_MM"),
-                       (["--robot-noise", "-1", "0.1", "--sensor-noise", "0.1", "1"], "must not be negative")):
+    # an incomplete option pair is a usage error (exit 2); a bad value a data error (exit 1)
+    for bad, match, want in ((["--robot-noise", "0.01", "0.1"], "give both", 2),
+                             (["--robot-noise", "0.01", "0.1", "--sensor-noise", "0.1"], "ROT_DEG LATERAL_MM", 1),
+                             (["--robot-noise", "-1", "0.1", "--sensor-noise", "0.1", "1"], "must not be negative", 1)):
         code, _, err = run(capsys, *base, *bad)
-        assert code == 1 and match in err, err
+        assert code == want and match in err, err
 
 
 def test_unknown_export_format_is_an_error_not_a_file(data, tmp_path, capsys, monkeypatch):
@@ -243,4 +244,4 @@ def test_stream_options_without_streams_are_refused(data, capsys):
     _, robot, sensor = data
     code, _, err = run(capsys, "calibrate", "--robot", robot, "--sensor", sensor, "--setup", "eye-in-hand",
                        "--offset", "0.03")
-    assert code == 1 and "--offset apply to time-stamped streams" in err
+    assert code == 2 and "--offset apply to time-stamped streams" in err

@@ -200,24 +200,25 @@ def test_cli_plan_choose_evaluate_next(files, capsys):
     assert rc == 0 and len(read_poses(tmp / "next.csv").poses) == 1
 
 
-@pytest.mark.parametrize("argv, message", [
+@pytest.mark.parametrize("argv, message, code", [
     (["sensitivity", "--robot", "{robot}", "--sensor", "{sensor}", "--setup", "eye-in-hand", "--robot-rot", "-1"],
-     "sigmas must be >= 0"),
+     "sigmas must be >= 0", 1),
     (["sensitivity", "--robot", "{robot}", "--sensor", "{sensor}", "--setup", "eye-in-hand", "--sensor-trans", "1,2"],
-     "expected 1 or 3 numbers"),
-    (["sensitivity", "--robot", "{robot}", "--setup", "eye-in-hand"], "give --sensor"),
+     "expected 1 or 3 numbers", 1),
+    (["sensitivity", "--robot", "{robot}", "--setup", "eye-in-hand"], "give --sensor", 2),
     (["plan", "choose", "-k", "3", "--setup", "eye-in-hand", "--X", "0,0,0,0,0,0,1", "--Z", "0,0,0,0,0,0,1",
-      "--generate", "10", "-o", "{tmp}/c.csv"], "--generate needs --bounds"),
+      "--generate", "10", "-o", "{tmp}/c.csv"], "--generate needs --bounds", 2),
     (["plan", "choose", "-k", "3", "--setup", "eye-in-hand", "--X", "0,0,0,0,0,0,2", "--Z", "0,0,0,0,0,0,1",
-      "--candidates", "{robot}", "-o", "{tmp}/c.csv"], "quaternion"),
+      "--candidates", "{robot}", "-o", "{tmp}/c.csv"], "quaternion", 1),
     (["plan", "next", "--robot", "{robot}", "--sensor", "{sensor}", "--setup", "eye-in-hand",
-      "--candidates", "{robot}", "-o", "{robot}"], "refusing to overwrite an input file"),
+      "--candidates", "{robot}", "-o", "{robot}"], "refusing to overwrite an input file", 1),
 ])
-def test_cli_bad_input_exits_1_with_one_line(files, capsys, argv, message):
+def test_cli_bad_input_exits_1_with_one_line(files, capsys, argv, message, code):
+    """Bad data exit 1; conflicting or incomplete options are usage errors, exit 2."""
     tmp, robot, sensor = files
     argv = [a.format(robot=robot, sensor=sensor, tmp=tmp) for a in argv]
     before = robot.read_text()
-    assert cli.main(argv) == 1
+    assert cli.main(argv) == code
     err = capsys.readouterr().err
     assert err.startswith("handeye: error: ") and err.count("\n") == 1 and message in err
     assert robot.read_text() == before

@@ -354,17 +354,17 @@ def test_cli_calibrates_intrinsics_when_none_given(dataset, tmp_path, capsys):
     assert e_rot < 0.2 and e_mm < 2.0, (e_rot, e_mm)
 
 
-@pytest.mark.parametrize("extra, match", [
-    (["--target", "chessboard:9x6"], "takes 2"),
-    (["--target", "chessboard:9x6:0.025", "--intrinsics", "missing.yaml"], "no such intrinsics file"),
-    ([], "--images needs --target"),
-    (["--target", "chessboard:9x6:0.025", "--intrinsics", "600,600,320,240,0.1"], "0, 4, 5 or 8"),
+@pytest.mark.parametrize("extra, match, code", [
+    (["--target", "chessboard:9x6"], "takes 2", 1),
+    (["--target", "chessboard:9x6:0.025", "--intrinsics", "missing.yaml"], "no such intrinsics file", 1),
+    ([], "--images needs --target", 2),        # an incomplete command line: usage error
+    (["--target", "chessboard:9x6:0.025", "--intrinsics", "600,600,320,240,0.1"], "0, 4, 5 or 8", 1),
 ])
-def test_cli_errors_are_one_line(dataset, capsys, extra, match):
+def test_cli_errors_are_one_line(dataset, capsys, extra, match, code):
     _, p = dataset
     rc = main(["calibrate", "--robot", p["robot"], "--images", p["images"], "--setup", "eye-in-hand", *extra])
     err = capsys.readouterr().err
-    assert rc == 1 and err.startswith("handeye: error:") and match in err and err.count("\n") == 1
+    assert rc == code and err.startswith("handeye: error:") and match in err and err.count("\n") == 1
 
 
 def test_cli_missing_images_and_misused_options(dataset, tmp_path, capsys):
@@ -374,10 +374,10 @@ def test_cli_missing_images_and_misused_options(dataset, tmp_path, capsys):
     assert rc == 1 and "no images match" in capsys.readouterr().err
     rc = main(["calibrate", "--robot", p["robot"], "--sensor", p["robot"], "--target", "chessboard:9x6:0.025",
                "--setup", "eye-in-hand"])
-    assert rc == 1 and "go with --images" in capsys.readouterr().err
+    assert rc == 2 and "go with --images" in capsys.readouterr().err
     rc = main(["calibrate", "--robot", p["robot"], "--sensor", p["robot"], "--images", "x", "--target",
                "chessboard:9x6:0.025", "--setup", "eye-in-hand"])
-    assert rc == 1 and "--images replaces --sensor" in capsys.readouterr().err
+    assert rc == 2 and "--images replaces --sensor" in capsys.readouterr().err
 
 
 def test_core_imports_without_opencv():
@@ -396,4 +396,4 @@ def test_cli_pose_level_options_are_refused_with_images(dataset, capsys):
     _, p = dataset
     rc = main(["calibrate", "--robot", p["robot"], "--images", p["images"], "--target", "chessboard:9x6:0.025",
                "--setup", "eye-in-hand", "--robust"])
-    assert rc == 1 and "--robust apply to pose inputs" in capsys.readouterr().err
+    assert rc == 2 and "--robust apply to pose inputs" in capsys.readouterr().err

@@ -11,7 +11,7 @@ import re
 import sys
 import warnings
 
-from .errors import HandEyeError
+from .errors import HandEyeError, UsageError
 
 # Heavy modules (the solvers, SciPy's rotation stack, the readers) are imported inside the
 # functions that use them, so that ``handeye --help`` and ``--version`` stay quick.
@@ -70,7 +70,7 @@ def _add_estimation(p) -> None:
     g.add_argument("--no-refine", action="store_true", help="the closed form alone: no refinement, no uncertainty")
     g.add_argument("--robust", action="store_true",
                    help="reject outlier stations (RANSAC over stations, then refinement on the inliers)")
-    g.add_argument("--seed", type=int, default=0, help="random seed of the robust mode (default 0)")
+    g.add_argument("--seed", type=_seed, default=0, help="random seed of the robust mode (default 0)")
     g.add_argument("--noise", choices=["auto", "diagonal", "isotropic"], default="auto",
                    help="noise model estimated from the residuals when no noise is given (default auto)")
     g.add_argument("--robot-noise", nargs=2, type=float, metavar=("ROT_DEG", "TRANS_MM"),
@@ -87,7 +87,7 @@ def _estimation(args) -> dict:
     noise = args.noise
     if args.robot_noise or args.sensor_noise:
         if not (args.robot_noise and args.sensor_noise):
-            raise HandEyeError("give both --robot-noise and --sensor-noise (use 0 for a noise-free side)")
+            raise UsageError("give both --robot-noise and --sensor-noise (use 0 for a noise-free side)")
         if len(args.sensor_noise) not in (2, 3):
             raise HandEyeError(f"--sensor-noise takes ROT_DEG LATERAL_MM [DEPTH_MM], got {len(args.sensor_noise)} numbers")
         if min(args.robot_noise + args.sensor_noise) < 0:
@@ -145,7 +145,7 @@ def _load_inputs(args):
                                        ("--stations", args.stations != "settled"),
                                        ("--max-offset", args.max_offset != 1.0)) if on]
         if stray:
-            raise HandEyeError(f"{', '.join(stray)} apply to time-stamped streams: add --sync (or read a --bag)")
+            raise UsageError(f"{', '.join(stray)} apply to time-stamped streams: add --sync (or read a --bag)")
 
     return load_stations(
         robot=args.robot, sensor=args.sensor, bag=args.bag, robot_frames=args.robot_frames,
@@ -163,7 +163,7 @@ def _run_calibrate(args) -> int:
     if args.images:
         return _run_calibrate_images(args)
     if args.target or args.intrinsics or args.overlays or args.refine_intrinsics:
-        raise HandEyeError("--target, --intrinsics, --refine-intrinsics and --overlays go with --images")
+        raise UsageError("--target, --intrinsics, --refine-intrinsics and --overlays go with --images")
     loaded = _load_inputs(args)
     G, C, inputs, extra = loaded.base_T_gripper, loaded.cam_T_target, loaded.inputs, loaded.extra
     options = _estimation(args)
@@ -190,17 +190,17 @@ def _run_calibrate_images(args) -> int:
     from .io.trajectories import read_stations
 
     if args.sensor or args.bag or args.sync:
-        raise HandEyeError("--images replaces --sensor: do not combine it with --sensor, --bag or --sync")
+        raise UsageError("--images replaces --sensor: do not combine it with --sensor, --bag or --sync")
     if not args.robot:
-        raise HandEyeError("--images needs --robot FILE: one robot pose per image")
+        raise UsageError("--images needs --robot FILE: one robot pose per image")
     if not args.target:
-        raise HandEyeError("--images needs --target SPEC, e.g. --target chessboard:9x6:0.0236")
+        raise UsageError("--images needs --target SPEC, e.g. --target chessboard:9x6:0.0236")
     pose_level = [flag for flag, on in (("--no-refine", args.no_refine), ("--robust", args.robust),
                                         ("--robot-noise", args.robot_noise), ("--sensor-noise", args.sensor_noise),
                                         ("--estimate-scale", args.estimate_scale), ("--loss", args.loss != "linear"),
                                         ("--noise", args.noise != "auto")) if on]
     if pose_level:
-        raise HandEyeError(f"{', '.join(pose_level)} apply to pose inputs, not to --images: images are refined on "
+        raise UsageError(f"{', '.join(pose_level)} apply to pose inputs, not to --images: images are refined on "
                            "their pixels (pixel noise estimated from the fit) and bad images are rejected by the "
                            "image quality checks")
     from .vision.pipeline import calibrate_images
@@ -295,7 +295,7 @@ def _run_resolve(args) -> int:
     inputs = dict(old.get("inputs") or {})
     inputs["resolved_from"] = args.result
     if bool(args.add_robot) != bool(args.add_sensor):
-        raise HandEyeError("give both --add-robot and --add-sensor (one pose per added station in each)")
+        raise UsageError("give both --add-robot and --add-sensor (one pose per added station in each)")
     if args.add_robot:
         r = read_poses(args.add_robot, units=args.units, name="base_T_gripper")
         s = read_poses(args.add_sensor, units=args.units, name="cam_T_target")
@@ -405,37 +405,66 @@ def _run_methods(args) -> int:
 
 # ---- sensitivity and plan (issue 5) ------------------------------------------------------------
 
-def _floats(text, what: str, n=(1, 3)) -> list:
-    """Comma-separated numbers; a wrong count or a non-number is a data error (exit 1)."""
+def _seed(text: str) -> int:
+    """argparse type of ``--seed``: a non-negative integer (numpy's seeds)."""
     try:
-        vals = [float(v) for v in str(text).split(",") if v.strip() != ""]
+        v = int(text)
     except ValueError:
-        raise HandEyeError(f"{what}: {text!r} is not a comma-separated list of numbers") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} is negative; a seed is a non-negative integer")
+    return v
+
+
+def _floats(text, what: str, n=(1, 3)) -> list:
+    """Comma-separated finite numbers; a wrong count, a non-number, NaN or infinity is a data
+    error (exit 1) naming the option and the value."""
+    vals = []
+    for k, v in enumerate(t for t in str(text).split(",") if t.strip() != ""):
+        try:
+            f = float(v)
+        except ValueError:
+            raise HandEyeError(f"{what}: {v.strip()!r} (value {k + 1} of {text!r}) is not a number") from None
+        if f != f or f in (float("inf"), float("-inf")):
+            raise HandEyeError(f"{what}: {v.strip()!r} (value {k + 1} of {text!r}) is not a finite number")
+        vals.append(f)
     if len(vals) not in n:
         raise HandEyeError(f"{what}: expected {' or '.join(str(k) for k in n)} numbers, got {len(vals)} ({text!r})")
     return vals
 
 
 def _pose_arg(text, what: str):
+    """A pose ``x,y,z,qx,qy,qz,qw`` (metres) from the command line, validated like a file's."""
     from . import se3
+    from .errors import PoseError
 
-    x, y, z, qx, qy, qz, qw = _floats(text, what, (7,))
-    import numpy as np
-
-    q = np.array([qx, qy, qz, qw])
-    if abs(np.linalg.norm(q) - 1.0) > 1e-3:
-        raise HandEyeError(f"{what}: quaternion (qx, qy, qz, qw) has norm {np.linalg.norm(q):.6g}, not 1")
-    return se3.make(se3.matrix_from_quat(q / np.linalg.norm(q)), [x, y, z])
+    vals = _floats(text, what, (7,))
+    try:
+        return se3.check_poses(se3.poses_from_quat_rows([vals], what), what)[0]
+    except PoseError as e:
+        raise HandEyeError(f"{what} {text}: {e.defect}") from None
 
 
 def _read_calibration(path, setup=None):
-    """X and Z (4x4, metres) from a result file written by ``handeye calibrate``."""
+    """X and Z (4x4, metres) from a result file written by ``handeye calibrate``, or X alone
+    (Z None) from an easy_handeye / MoveIt calibration YAML."""
+    from pathlib import Path
+
     import numpy as np
 
     from . import se3
     from .errors import InputFileError
     from .io import read_result
+    from .io.easy_handeye import is_easy_handeye, read_easy_handeye
+    from .io.poses import load_structured
 
+    p = Path(path)
+    if p.is_file() and p.suffix.lower() in (".yaml", ".yml") and is_easy_handeye(load_structured(p)):
+        cal = read_easy_handeye(p)
+        if setup is not None and cal.setup != setup.replace("-", "_"):
+            raise InputFileError(path, f"the easy_handeye calibration is for {cal.setup!r} (eye_on_hand: "
+                                       f"{str(cal.setup == 'eye_in_hand').lower()}), not {setup!r}")
+        return cal.X, None
     data = read_result(path)
     if setup is not None and data["setup"] != setup.replace("-", "_"):
         raise InputFileError(path, f"the result is for setup {data['setup']!r}, not {setup!r}")
@@ -496,13 +525,15 @@ def _geometry(args):
     if args.Z:
         Z = _pose_arg(args.Z, "--Z")
     if (X is None or Z is None) and sensor is None:
-        raise HandEyeError("give --sensor (recorded data), or --calibration FILE, or both --X and --Z "
+        raise UsageError("give --sensor (recorded data), or --calibration FILE, or both --X and --Z "
                            "(the assumed hand-eye transform and target placement)")
     if X is None or Z is None:
-        from .core import calibrate
+        from .core import calibrate, target_pose
 
         if len(sensor) != len(robot):
             raise HandEyeError(f"{args.robot} has {len(robot)} poses but {args.sensor} has {len(sensor)}")
+        if X is not None:       # X given (e.g. an easy_handeye file): Z is the target placement it implies
+            return robot, sensor, X, target_pose(robot, sensor, X, args.setup.replace("-", "_"))[0]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             cal = calibrate(robot, sensor, setup=args.setup.replace("-", "_"), method=args.method, pairing=args.pairing)
@@ -531,7 +562,7 @@ def _add_sensitivity(p) -> None:
                     "number of stations, motion angle, angle between axes, and camera-target distance.")
     _add_geometry_args(p, "robot poses base_T_gripper (recorded or planned)")
     p.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0); the same seed gives the same result")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed (default 0); the same seed gives the same result")
     p.add_argument("--no-influence", action="store_true", help="skip the leave-one-out influence")
     p.add_argument("--sweep", action="append", default=[], metavar="KIND=V1,V2,...",
                    help="sweep: noise=SCALES, stations=COUNTS, angle=DEGREES, axes=DEGREES, distance=METRES "
@@ -593,7 +624,7 @@ def _add_candidate_args(p) -> None:
     p.add_argument("--cone", type=float, default=45.0, metavar="DEG", help="target visibility cone half-angle (default 45)")
     p.add_argument("--distance", default="0.3,0.7", metavar="MIN,MAX", help="camera-target distance range, m (default 0.3,0.7)")
     p.add_argument("--roll", type=float, default=180.0, metavar="DEG", help="camera roll range +-DEG (default 180)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the candidate generator (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the candidate generator (default 0)")
     p.add_argument("--criterion", default="A", choices=["A", "D"],
                    help="A: expected squared error of X (default); D: log det of its covariance")
     p.add_argument("--refine", type=int, default=2, metavar="PASSES",
@@ -609,11 +640,11 @@ def _candidates(args, X, Z, setup):
 
     bounds = check_bounds(_floats(args.bounds, "--bounds", (6,))) if args.bounds else None
     if (args.candidates is None) == (args.generate is None):
-        raise HandEyeError("give exactly one of --candidates FILE or --generate N")
+        raise UsageError("give exactly one of --candidates FILE or --generate N")
     if args.candidates:
         return read_poses(args.candidates, units=args.units, name="candidates").poses, bounds
     if bounds is None:
-        raise HandEyeError("--generate needs --bounds xmin,xmax,ymin,ymax,zmin,zmax (metres, base frame)")
+        raise UsageError("--generate needs --bounds xmin,xmax,ymin,ymax,zmin,zmax (metres, base frame)")
     cand = generate_candidates(args.generate, X=X, Z=Z, bounds=bounds, setup=setup, cone_deg=args.cone,
                                distance=_floats(args.distance, "--distance", (2,)), roll_deg=args.roll,
                                seed=args.seed)
@@ -672,7 +703,7 @@ def _run_plan_choose(args, recorded=None) -> int:
         X = _pose_arg(args.X, "--X") if args.X else X
         Z = _pose_arg(args.Z, "--Z") if args.Z else Z
         if X is None or Z is None:
-            raise HandEyeError("give --calibration FILE or both --X and --Z (assumed hand-eye transform and target placement)")
+            raise UsageError("give --calibration FILE or both --X and --Z (assumed hand-eye transform and target placement)")
     else:
         recorded, X, Z = recorded
     cand, bounds = _candidates(args, X, Z, setup)
@@ -813,6 +844,9 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     try:
         return args.func(args)
+    except UsageError as e:
+        print(f"handeye: error: {e}", file=sys.stderr)
+        return 2
     except HandEyeError as e:
         print(f"handeye: error: {e}", file=sys.stderr)
         return 1

@@ -67,6 +67,13 @@ class SolverError(HandEyeError):
     """A solver's own documented restriction was violated, or it could not produce a rotation."""
 
 
+class UsageError(HandEyeError):
+    """The options given conflict or are incomplete: the command line (or the call) is wrong.
+
+    The ``handeye`` command exits with code 2 on it, as argparse does for its own usage errors.
+    """
+
+
 class InputFileError(HandEyeError):
     """A file could not be read as poses; names the file and, where known, the line."""
 

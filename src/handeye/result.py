@@ -17,15 +17,27 @@ FRAMES = {
 }
 
 
+#: How ``rpy_deg`` is defined (ROS REP 103 / URDF): fixed axes, R = Rz(yaw) Ry(pitch) Rx(roll).
+RPY_CONVENTION = "roll, pitch, yaw about fixed x, y, z: R = Rz(yaw) Ry(pitch) Rx(roll) (ROS/URDF)"
+
+
 def describe_pose(T: np.ndarray) -> dict:
-    """Translation (m), quaternion (x, y, z, w) and axis-angle (deg) of a 4x4 transform."""
+    """Translation (m), quaternion (x, y, z, w), roll-pitch-yaw (deg, :data:`RPY_CONVENTION`) and
+    axis-angle (deg) of a 4x4 transform."""
+    import warnings
+
     r = Rotation.from_matrix(T[:3, :3])
     rv = r.as_rotvec()
     angle = float(np.linalg.norm(rv))
     axis = (rv / angle) if angle > 0 else np.array([0.0, 0.0, 1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")     # gimbal lock: the angles still reproduce R
+        rpy = r.as_euler("xyz", degrees=True)
     return {
         "translation_m": [float(v) for v in T[:3, 3]],
         "quaternion_xyzw": [float(v) for v in r.as_quat(canonical=True)],
+        "rpy_deg": [float(v) for v in rpy],
+        "rpy_convention": RPY_CONVENTION,
         "axis": [float(v) for v in axis],
         "angle_deg": float(np.degrees(angle)),
         "matrix": [[float(v) for v in row] for row in T],
@@ -217,6 +229,8 @@ class Calibration:
                 f"{key} = {p['name']}  (maps {p['child_frame']} coordinates into {p['parent_frame']})",
                 f"  translation [m]      : {t[0]: .6f} {t[1]: .6f} {t[2]: .6f}",
                 "  quaternion [x y z w] : " + " ".join(f"{v: .6f}" for v in p["quaternion_xyzw"]),
+                "  roll pitch yaw [deg] : " + " ".join(f"{v: .4f}" for v in p["rpy_deg"])
+                + "  (fixed axes x, y, z: R = Rz(yaw) Ry(pitch) Rx(roll))",
                 f"  axis-angle           : axis {' '.join(f'{v: .4f}' for v in p['axis'])}, angle {p['angle_deg']:.4f} deg",
             ]
         r = d["residuals"]

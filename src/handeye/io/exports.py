@@ -15,6 +15,7 @@ Formats (``fmt``)
     ``matrix``          the 4x4 matrix as text, row-major.
     ``opencv``          OpenCV FileStorage YAML (``%YAML:1.0``, ``!!opencv-matrix``) with the 4x4
                         transform, ``R`` (3x3) and ``t`` (3x1), readable by ``cv2.FileStorage``.
+    ``easy_handeye``    easy_handeye / MoveIt calibration YAML (:mod:`handeye.io.easy_handeye`).
 
 URDF angles: ``rpy`` are fixed-axis roll, pitch, yaw, ``R = Rz(yaw) Ry(pitch) Rx(roll)``
 (the URDF specification), which is scipy's extrinsic ``"xyz"`` Euler sequence.
@@ -39,7 +40,7 @@ from .. import se3
 from ..errors import HandEyeError, InputFileError
 from .results import atomic_write, dump
 
-FORMATS = ("yaml", "json", "ros2-static", "launch", "urdf", "xacro", "matrix", "opencv")
+FORMATS = ("yaml", "json", "ros2-static", "launch", "urdf", "xacro", "matrix", "opencv", "easy_handeye")
 _SUFFIX = {".json": "json", ".yaml": "yaml", ".yml": "yaml", ".sh": "ros2-static", ".py": "launch",
            ".urdf": "urdf", ".xacro": "xacro", ".txt": "matrix"}
 
@@ -112,6 +113,8 @@ def export_text(data: dict, fmt: str, *, which: str = "X", parent: str | None = 
     if fmt not in FORMATS:
         raise HandEyeError(f"unknown export format {fmt!r}; use one of {', '.join(FORMATS)}")
     T, p, c, role = _pick(data, which, parent, child)
+    if fmt == "easy_handeye":
+        return _easy_handeye(data, which, T, p, c, role)
     t, R = T[:3, 3], T[:3, :3]
     xyz = " ".join(_f(v) for v in t)
     rpy = " ".join(_f(v) for v in rpy_from_matrix(R))
@@ -157,6 +160,20 @@ def export_text(data: dict, fmt: str, *, which: str = "X", parent: str | None = 
             + mat("transform", T) + mat("R", R) + mat("t", t.reshape(3, 1)) + mat("quaternion_xyzw", q.reshape(1, 4)))
 
 
+def _easy_handeye(data, which, T, p, c, role) -> str:
+    from .easy_handeye import easy_handeye_text
+
+    if which != "X":
+        raise HandEyeError("the easy_handeye format holds the hand-eye transform X only (which='X')")
+    setup = data.get("setup", "eye_in_hand")
+    names = data.get("frame_names") or {}
+    other = "base" if setup == "eye_in_hand" else "gripper"
+    frames = {"cam": c, "gripper" if setup == "eye_in_hand" else "base": p,
+              other: names.get(other, other), "target": names.get("target", "target")}
+    head = _header("# ", data, which, p, c, role, "x, y, z, w (scalar last): transformation qx qy qz qw")
+    return easy_handeye_text(T, setup, frames, head)
+
+
 def write_export(data: dict, path, fmt: str | None = None, *, which: str = "X", parent: str | None = None,
                  child: str | None = None, protect=()) -> None:
     """Write an export atomically; ``fmt`` defaults to :func:`format_from_path`."""
@@ -189,6 +206,11 @@ def read_export(path, fmt: str | None = None, *, which: str = "X") -> tuple[str,
         raise InputFileError(path, "no such file")
     fmt = fmt or format_from_path(path)
     text = path.read_text()
+    if fmt == "easy_handeye":
+        from .easy_handeye import read_easy_handeye
+
+        cal = read_easy_handeye(path)
+        return cal.parent_frame, cal.child_frame, cal.X
     if fmt in ("yaml", "json"):
         from .results import read_result
 

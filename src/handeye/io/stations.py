@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import se3
-from ..errors import HandEyeError
+from ..errors import HandEyeError, UsageError
 
 NAMES = {"robot": "base_T_gripper", "sensor": "cam_T_target"}
 
@@ -37,7 +37,7 @@ def _stream_spec(frames, topic, role):
     from .bags import parse_frames
 
     if frames and topic:
-        raise HandEyeError(f"give --{role}-frames or --{role}-topic, not both")
+        raise UsageError(f"give --{role}-frames or --{role}-topic, not both")
     return parse_frames(frames) if frames else topic
 
 
@@ -81,13 +81,13 @@ def load_stations(
     sync = sync or bag is not None
     for role in ("robot", "sensor"):
         if files[role] and specs[role]:
-            raise HandEyeError(f"give --{role} FILE or a bag stream (--{role}-frames/--{role}-topic), not both")
+            raise UsageError(f"give --{role} FILE or a bag stream (--{role}-frames/--{role}-topic), not both")
         if not files[role] and not (bag and specs[role]):
-            raise HandEyeError(f"no {role} poses: give --{role} FILE" +
+            raise UsageError(f"no {role} poses: give --{role} FILE" +
                                (f", or --{role}-frames PARENT:CHILD / --{role}-topic TOPIC with --bag" if bag else
                                 " (or --bag with --robot-frames/--sensor-frames)"))
         if specs[role] and not bag:
-            raise HandEyeError(f"--{role}-frames/--{role}-topic read from a bag: give --bag")
+            raise UsageError(f"--{role}-frames/--{role}-topic read from a bag: give --bag")
     streams = {}
     bag_streams = {r: specs[r] for r in ("robot", "sensor") if specs[r] and not files[r]}
     if bag_streams:

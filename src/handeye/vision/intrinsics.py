@@ -15,7 +15,9 @@ numpy (no OpenCV needed), so the refinement can differentiate through them.
 Readers accept an OpenCV FileStorage file (YAML or JSON; ``camera_matrix``/``cameraMatrix``/``K``
 and ``distortion_coefficients``/``dist_coeffs``/``D``), a ROS ``camera_info`` YAML
 (``camera_matrix: {data: [...]}``, ``distortion_coefficients``, ``distortion_model: plumb_bob``),
-or a plain spec ``"fx,fy,cx,cy[,k1,k2,p1,p2[,k3]]"``.
+a ViSP camera XML file (``vpXmlParserCamera``, :func:`read_visp_camera_xml`), or a plain spec
+``"fx,fy,cx,cy[,k1,k2,p1,p2[,k3]]"``.  Every number is checked where it is read (finite; image
+sizes non-negative integers).
 """
 
 from __future__ import annotations
@@ -188,6 +190,8 @@ def parse_intrinsics_spec(spec: str) -> Intrinsics:
     """``"fx,fy,cx,cy[,k1,k2,p1,p2[,k3[,k4,k5,k6]]]"`` (pixels; distortion as OpenCV)."""
     try:
         vals = [float(v) for v in spec.split(",")]
+        if not np.isfinite(vals).all():
+            raise ValueError
     except ValueError:
         raise HandEyeError(f"intrinsics spec {spec!r}: expected comma-separated numbers fx,fy,cx,cy[,k1,k2,p1,p2[,k3]]") from None
     if len(vals) < 4 or (len(vals) - 4) not in DIST_LENGTHS:
@@ -223,8 +227,12 @@ def _matrix(value, path, key, shape=None) -> np.ndarray:
                 arr = arr.reshape(int(value["rows"]), int(value["cols"]))
         else:
             arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise InputFileError(path, f"{key!r} is not a numeric matrix") from None
+    if arr.dtype.kind not in "fiu":
+        raise InputFileError(path, f"{key!r} is not a numeric matrix")
+    if not np.isfinite(arr).all():
+        raise InputFileError(path, f"{key!r} holds NaN or infinity (entry {int(np.argmax(~np.isfinite(arr.ravel())))})")
     if shape is not None:
         if arr.size != int(np.prod(shape)):
             raise InputFileError(path, f"{key!r} has {arr.size} numbers, expected {int(np.prod(shape))}")
@@ -246,7 +254,11 @@ def read_intrinsics(path) -> Intrinsics:
         raise InputFileError(path, "no such intrinsics file (give a file, or a spec fx,fy,cx,cy[,k1,k2,p1,p2,k3])")
     if path.is_dir():
         raise InputFileError(path, "is a directory, expected an intrinsics file")
-    text = path.read_text()
+    from ..io.poses import read_text
+
+    text = read_text(path)
+    if path.suffix.lower() == ".xml" or text.lstrip().startswith("<"):
+        return read_visp_camera_xml(path, text)
     try:
         data = json.loads(text) if path.suffix.lower() == ".json" else _opencv_yaml_load(text)
     except Exception as e:
@@ -267,11 +279,100 @@ def read_intrinsics(path) -> Intrinsics:
         raise InputFileError(path, f"distortion_model {model!r} is not supported; use plumb_bob or rational_polynomial")
     w = data.get("image_width", data.get("width"))
     h = data.get("image_height", data.get("height"))
-    if (w is None or h is None) and isinstance(data.get("image_size"), (list, tuple)):
+    if (w is None or h is None) and isinstance(data.get("image_size"), (list, tuple)) and len(data["image_size"]) >= 2:
         w, h = data["image_size"][:2]
-    size = (int(w), int(h)) if w is not None and h is not None else None
+    size = _image_size(w, h, path)
     try:
         return Intrinsics(K, D, size, source=str(path))
+    except HandEyeError as e:
+        raise InputFileError(path, str(e).split(": ", 1)[-1]) from None
+
+
+def _image_size(w, h, path) -> tuple | None:
+    """``(width, height)`` as positive integers (0 x 0, as OpenCV writes for unknown, is None)."""
+    if w is None or h is None:
+        return None
+    out = []
+    for key, v in (("image_width", w), ("image_height", h)):
+        if isinstance(v, str) and v.strip().isdigit():
+            v = int(v.strip())
+        if isinstance(v, float) and v.is_integer():
+            v = int(v)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0 or v > 10**6:
+            raise InputFileError(path, f"{key} {v!r:.30} is not an image size in pixels (a non-negative integer)")
+        out.append(v)
+    return None if out == [0, 0] else tuple(out)
+
+
+#: ViSP projection models (vpCameraParameters) and how they map onto this model.
+VISP_MODELS = ("perspectiveProjWithoutDistortion", "perspectiveProjWithDistortion", "ProjWithKannalaBrandtDistortion")
+
+
+def read_visp_camera_xml(path, text: str | None = None, *, camera: str | None = None) -> Intrinsics:
+    """Intrinsics from a ViSP camera XML file (``vpXmlParserCamera``).
+
+    ``<root><camera><name/><image_width/><image_height/><model><type/>..</model></camera></root>``.
+    ``perspectiveProjWithoutDistortion`` gives ``px, py, u0, v0`` (K = [[px, 0, u0], [0, py, v0],
+    [0, 0, 1]]); ``perspectiveProjWithDistortion`` adds ``kud``, the radial coefficient that maps
+    undistorted to distorted points, ``u = u0 + px x (1 + kud r^2)`` (ViSP's vpCameraParameters),
+    which is OpenCV's ``k1`` with the other coefficients zero (``kdu``, the inverse map, is not
+    needed).  When both models are present, the one with distortion is used.  The fisheye model
+    ``ProjWithKannalaBrandtDistortion`` has no radial-tangential equivalent and is refused.
+    ``camera`` picks a ``<camera>`` by ``<name>`` when the file holds several.
+    """
+    import xml.etree.ElementTree as ET
+
+    from ..io.poses import read_text
+
+    path = Path(path)
+    text = read_text(path) if text is None else text
+    if "<!DOCTYPE" in text or "<!ENTITY" in text:
+        raise InputFileError(path, "XML with a DOCTYPE or entities is refused (a ViSP camera file has neither)")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as e:
+        raise InputFileError(path, f"cannot parse XML: {e}") from None
+    cams = root.findall(".//camera") if root.tag != "camera" else [root]
+    if not cams:
+        raise InputFileError(path, "no <camera> element (expected ViSP's vpXmlParserCamera layout)")
+    if camera is not None:
+        cams = [c for c in cams if (c.findtext("name") or "").strip() == camera]
+        if not cams:
+            raise InputFileError(path, f"no <camera> named {camera!r}")
+    cam = cams[0]
+
+    def num(el, tag, where):
+        txt = el.findtext(tag)
+        if txt is None:
+            raise InputFileError(path, f"{where}: missing <{tag}>")
+        try:
+            v = float(txt)
+        except ValueError:
+            raise InputFileError(path, f"{where}: <{tag}> {txt.strip()!r} is not a number") from None
+        if not np.isfinite(v):
+            raise InputFileError(path, f"{where}: <{tag}> {txt.strip()!r} is not a finite number")
+        return v
+
+    models = {(m.findtext("type") or "").strip(): m for m in cam.findall("model")}
+    unknown = [t for t in models if t not in VISP_MODELS]
+    if unknown:
+        raise InputFileError(path, f"model type {unknown[0]!r} is not a ViSP projection model ({', '.join(VISP_MODELS)})")
+    if "perspectiveProjWithDistortion" in models:
+        m, kind = models["perspectiveProjWithDistortion"], "perspectiveProjWithDistortion"
+    elif "perspectiveProjWithoutDistortion" in models:
+        m, kind = models["perspectiveProjWithoutDistortion"], "perspectiveProjWithoutDistortion"
+    elif models:
+        raise InputFileError(path, "model ProjWithKannalaBrandtDistortion (fisheye) has no radial-tangential "
+                                   "equivalent; calibrate the intrinsics from the images instead")
+    else:
+        raise InputFileError(path, "the <camera> has no <model>")
+    where = f"model {kind}"
+    px, py, u0, v0 = (num(m, t, where) for t in ("px", "py", "u0", "v0"))
+    dist = [num(m, "kud", where), 0.0, 0.0, 0.0] if kind == "perspectiveProjWithDistortion" else []
+    w, h = cam.findtext("image_width"), cam.findtext("image_height")
+    size = _image_size(w.strip() if w else None, h.strip() if h else None, path)
+    try:
+        return Intrinsics(np.array([[px, 0, u0], [0, py, v0], [0, 0, 1.0]]), dist, size, source=str(path))
     except HandEyeError as e:
         raise InputFileError(path, str(e).split(": ", 1)[-1]) from None
 
