@@ -149,8 +149,8 @@ def poses_from_quat_rows(rows, name: str = "poses", *, scalar_first: bool = Fals
         i, c = (int(v) for v in np.argwhere(~finite)[0])
         raise PoseError(name, i, f"{cols[c]} = {a[i, c]} is not a finite number")
     q = a[:, [4, 5, 6, 3]] if scalar_first else a[:, 3:]
-    big = np.abs(q).max(axis=1) > 1e3      # norms of such rows would only be wrong, or overflow
-    n = np.sqrt(np.einsum("ij,ij->i", q, q)) if not big.any() else np.linalg.norm(q, axis=1)
+    # clipped, so that no norm overflows; a clipped row's norm is far from 1 either way
+    n = np.sqrt(np.einsum("ij,ij->i", q, q)) if np.abs(q).max() <= 1e3 else np.linalg.norm(np.clip(q, -1e3, 1e3), axis=1)
     bad = ~(np.abs(n - 1.0) <= tol)
     if bad.any():
         i = int(np.argmax(bad))

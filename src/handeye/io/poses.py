@@ -145,20 +145,27 @@ def _is_number(tok: str) -> bool:
         return False
 
 
+def _show(tok: str) -> str:
+    tok = tok.strip()
+    return repr(tok) if len(tok) <= 40 else f"'{tok[:20]}...' ({len(tok)} characters)"
+
+
 def _number(tok: str, path, line, col) -> float:
     try:
         v = float(tok)
     except ValueError:
-        raise InputFileError(path, f"column {col!r}: {tok.strip()!r} is not a number", line) from None
+        raise InputFileError(path, f"column {col!r}: {_show(tok)} is not a number", line) from None
     if not np.isfinite(v):
-        raise InputFileError(path, f"column {col!r}: {tok.strip()!r} is not a finite number", line)
+        raise InputFileError(path, f"column {col!r}: {_show(tok)} is not a finite number", line)
     return v
 
 
 def _value(v, path, where: str, key) -> float:
     """A number from a parsed JSON/YAML document (bool and strings refused, overflow caught)."""
+    if isinstance(v, str) and v.strip() and _is_number(v):
+        v = float(v)        # YAML 1.1 reads 1e-05 (no dot) as a string
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputFileError(path, f"{where}, {key}: {v!r} is not a number")
+        raise InputFileError(path, f"{where}, {key}: {v!r:.60} is not a number")
     try:
         f = float(v)
     except OverflowError:

@@ -183,7 +183,8 @@ def _visp_rows(data, path) -> np.ndarray:
             raise InputFileError(path, f"data row {k}: 'data' must be rows of 6 numbers [tx, ty, tz, tux, tuy, tuz], got {r!r:.60}")
         rows.append([_value(v, path, f"data row {k}", c) for v, c in zip(r, ("tx", "ty", "tz", "tux", "tuy", "tuz"))])
     a = np.array(rows, dtype=float)
-    n = np.linalg.norm(a[:, 3:], axis=1)
+    # the norm of the clipped vector: no overflow, and above the limit exactly when the norm is
+    n = np.linalg.norm(np.clip(a[:, 3:], -2 * MAX_ANGLE["rad"], 2 * MAX_ANGLE["rad"]), axis=1)
     if (n > MAX_ANGLE["rad"]).any():
         k = int(np.argmax(n > MAX_ANGLE["rad"]))
         raise InputFileError(path, f"data row {k}: theta-u angle {n[k]:g} rad is implausibly large")
