@@ -81,19 +81,19 @@ def test_resolve_export_report(files, capsys, tmp_path):
     assert (tmp_path / "rep.html").read_text().startswith("<!DOCTYPE html>")
 
 
-@pytest.mark.parametrize("argv,msg", [
-    (["--export", "{t}/x.weird"], "cannot tell the export format"),
-    (["--export", "{t}/x.urdf", "--report", "{t}/nodir/r.html"], "output directory"),
-    (["--robot-frames", "a:b"], "not both"),
-    (["--export", "{t}/x.urdf", "--export", "{t}/x.urdf"], "two outputs name the same file"),
+@pytest.mark.parametrize("argv,msg,code", [
+    (["--export", "{t}/x.weird"], "cannot tell the export format", 1),
+    (["--export", "{t}/x.urdf", "--report", "{t}/nodir/r.html"], "output directory", 1),
+    (["--robot-frames", "a:b"], "not both", 2),          # conflicting options: a usage error
+    (["--export", "{t}/x.urdf", "--export", "{t}/x.urdf"], "two outputs name the same file", 1),
 ])
-def test_errors_one_line_nothing_written(files, capsys, tmp_path, argv, msg):
+def test_errors_one_line_nothing_written(files, capsys, tmp_path, argv, msg, code):
     d, _, _ = files
     base = ["calibrate", "--robot", str(d / "robot.csv"), "--sensor", str(d / "sensor.csv"), "--setup", "eye-in-hand",
             "-o", str(tmp_path / "r.yaml")]
     rc = main(base + [a.format(t=tmp_path) for a in argv])
     err = capsys.readouterr().err
-    assert rc == 1 and err.startswith("handeye: error: ") and err.count("\n") == 1 and msg in err, err
+    assert rc == code and err.startswith("handeye: error: ") and err.count("\n") == 1 and msg in err, err
     assert list(tmp_path.iterdir()) == []
 
 

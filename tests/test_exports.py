@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from handeye import calibrate, se3, simulate
+from handeye.errors import HandEyeError
 from handeye.io import FORMATS, load_calibration, read_export, read_result, result_dict, write_export, write_result
 from handeye.io.exports import matrix_from_rpy, rpy_from_matrix
 
@@ -24,6 +25,10 @@ def cal():
 def test_round_trip(tmp_path, cal, fmt, which):
     data = result_dict(cal, extra={"frame_names": {"gripper": "tool0", "cam": "camera_optical", "base": "base_link"}})
     path = tmp_path / f"out.{fmt}"
+    if fmt == "easy_handeye" and which == "Z":      # the format holds the hand-eye transform only
+        with pytest.raises(HandEyeError, match="X only"):
+            write_export(data, path, fmt, which=which)
+        return
     write_export(data, path, fmt, which=which)
     parent, child, T = read_export(path, fmt, which=which)
     want = {"X": ("tool0", "camera_optical"), "Z": ("base_link", "target")}[which]
