@@ -385,9 +385,9 @@ def load_structured(path: Path):
     try:
         if path.suffix.lower() == ".json":
             return json.loads(text)
-        import yaml
+        from ._yaml import load
 
-        return yaml.safe_load(text)
+        return load(text, path)
     except InputFileError:
         raise
     except RecursionError:

@@ -193,16 +193,13 @@ def _visp_rows(data, path) -> np.ndarray:
 
 def read_visp(path, *, units: str | None = None, name: str = "poses") -> Trajectory:
     """Read ViSP pose-vector YAML (``data:`` rows ``[tx, ty, tz, tux, tuy, tuz]``, theta-u in radians)."""
-    import yaml
-
     path = Path(path)
     if not path.is_file():
         raise InputFileError(path, "no such file")
     u = _check_units(path, units)
-    try:
-        doc = yaml.safe_load(read_text(path))
-    except (yaml.YAMLError, RecursionError) as e:
-        raise InputFileError(path, f"cannot parse: {e}") from None
+    from ._yaml import load
+
+    doc = load(read_text(path), path)
     if not isinstance(doc, dict) or "data" not in doc:
         raise InputFileError(path, "a ViSP pose-vector file needs a 'data:' key")
     data = _visp_rows(doc["data"], path)
