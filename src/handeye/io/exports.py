@@ -96,10 +96,10 @@ def _pick(data: dict, which: str, parent: str | None, child: str | None, source:
     named_p, named_c = named_roles(data, which)
     cam = data.get("camera_frame") if which == "X" else None
     if cam is not None:
-        check_frame_name(cam["name"], f"{source}: camera_frame.name")
-        if child is None or child == cam["name"]:
+        check_frame_name(cam["parent_frame"], f"{source}: camera_frame.parent_frame")
+        if child is None or child == cam["parent_frame"]:
             T = T @ se3.inv(se3.check_poses(np.array(cam["matrix"], dtype=float), "camera_frame"))
-            c0, named_c = cam["name"], True
+            c0, named_c = cam["parent_frame"], True
         elif child == c0:
             pass                                  # the optical frame itself, asked for by name
     if parent is not None:
@@ -149,8 +149,8 @@ def _header(prefix: str, data: dict, which: str, parent: str, child: str, role: 
              "units: translation metres, angles radians",
              f"quaternion_order: {quat}"]
     cam = data.get("camera_frame") if which == "X" else None
-    if cam is not None and child == cam.get("name"):
-        lines.append(f"composed: {parent}_T_{child} = X @ inv({cam.get('transform', 'camera_frame')}) "
+    if cam is not None and child == cam.get("parent_frame"):
+        lines.append(f"composed: {parent}_T_{child} = X @ inv({cam.get('name', 'camera_frame')}) "
                      f"(fixed camera transform from {cam.get('source', 'given')})")
     return "".join(f"{prefix}{_text(l)}\n" for l in lines)
 

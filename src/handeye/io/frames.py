@@ -164,8 +164,8 @@ def with_camera_frame(data: dict, camera_frame: str, camera_T_optical, *, source
 
     optical = data["X"]["child_frame"]
     out = dict(data)
-    out["camera_frame"] = {"name": camera_frame, "optical_frame": optical,
-                           "transform": f"{camera_frame}_T_{optical}", "source": str(source), **describe_pose(T)}
+    out["camera_frame"] = {"name": f"{camera_frame}_T_{optical}", "parent_frame": camera_frame, "child_frame": optical,
+                           "source": str(source), **describe_pose(T)}
     return out
 
 

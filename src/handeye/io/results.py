@@ -396,10 +396,12 @@ def _check_result(data) -> dict:
             _num(sc["std"], "sensor_scale.std")
     if "camera_frame" in data:
         cf = _map(data["camera_frame"], "camera_frame")
-        _frame(_need(cf, "name", "camera_frame"), "camera_frame.name")
-        _frame(_need(cf, "optical_frame", "camera_frame"), "camera_frame.optical_frame")
         out["camera_frame"] = _pose({"camera_frame": cf}, "camera_frame")
-        out["camera_frame"]["name"] = cf["name"]
+        if cf["child_frame"] != out["X"]["child_frame"]:
+            raise _Bad("camera_frame.child_frame", f"{cf['child_frame']!r} is not X's child frame "
+                                                   f"{out['X']['child_frame']!r}")
+        if "source" in cf:
+            _str(cf["source"], "camera_frame.source", max_len=10_000)
     for key in ("timesync", "doctor", "sensitivity", "plan", "conventions"):
         if key in data:
             _map(data[key], key)
