@@ -221,8 +221,8 @@ def _diagnostics(v) -> dict:
             if fl.name == "warnings":
                 for k, w in enumerate(val):
                     _str(w, f"{f}[{k}]")
-            else:
-                _nums(val, f)
+            elif fl.name == "dominant_axis":
+                _nums(val, f, 3)
         elif typ == "bool" and not isinstance(val, bool):
             raise _Bad(f, f"expected a boolean, got {_kind(val)}")
     return d
