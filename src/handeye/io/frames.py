@@ -130,13 +130,7 @@ def read_tf_tree(path) -> TFTree:
         raise InputFileError(path, f"cannot read the TF messages: {type(e).__name__}: {e}") from None
     finally:
         reader.close()
-    edges = {}
-    for e, row in last.items():
-        T, n = _to_T([row])
-        if not np.isfinite(T).all() or abs(n[0] - 1.0) > 1e-3:
-            raise InputFileError(path, f"TF transform {e[0]} -> {e[1]}: not a valid rigid transform "
-                                       f"(quaternion norm {n[0]:.6g})")
-        edges[e] = T[0]
+    edges = {e: _to_T([row], path, f"TF transform {e[0]} -> {e[1]}")[0] for e, row in last.items()}
     return TFTree(str(path), edges, static)
 
 
