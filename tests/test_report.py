@@ -263,3 +263,24 @@ def test_image_overlays_draw_the_target_axes(tmp_path):
     for f, T in zip(files, pred):
         img = cv2.imread(str(f))
         assert _axis_hits(img, cam, T, 2, length, AXIS_BGR[2]) >= 5, f.name
+
+
+def test_essential_stations_are_flagged_and_the_index_base_is_honoured(data):
+    import copy
+
+    d = copy.deepcopy(data)
+    infl = d["sensitivity"]["influence"]
+    infl[0].update(essential=True, influence_rot=None, influence_trans=None)
+    s0 = infl[0]["station"]
+    html = render_report(d)
+    svg = _svg(html, "sensitivity-influence-rot")
+    assert svg.count('class="bar flagged"') == 1 and f"station {s0 + 1}: essential" in svg
+    assert f"Essential: station {s0 + 1} " in html
+    # a file that already counts its stations from 1 is not shifted again
+    for key in ("influence", "data_influence"):
+        for r in d["sensitivity"][key]:
+            r["station"] += 1
+    d["sensitivity"]["station_index_base"] = 1
+    again = render_report(d)
+    assert _svg(again, "sensitivity-influence-rot") == svg
+    assert _svg(again, "sensitivity-data-influence-rot") == _svg(html, "sensitivity-data-influence-rot")

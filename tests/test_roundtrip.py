@@ -90,11 +90,24 @@ def test_plan_render_detect_calibrate_recovers_X(trial, tmp_path, capsys):
     assert len(again) > 20 and in_bounds(again, cover).all()
     assert simulate.sees_front(ideal_stations(again, X, Z)[1]).all()          # in truth too
 
+    # --- the same from the command line, with the image calibration's result file (the case)
+    from handeye.io import write_result
+
+    result = tmp_path / "images.yaml"
+    write_result(res, result)
+    bounds = ",".join(f"{v:.4f}" for v in cover.ravel())
+    rc = cli.main(["plan", "choose", "-k", "6", "--setup", "eye-in-hand", "--calibration", str(result),
+                   "--generate", "200", f"--bounds={bounds}", "--refine", "0", "-o", str(tmp_path / "chosen.csv")])
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    chosen = read_poses(tmp_path / "chosen.csv").poses
+    assert len(chosen) == 6 and in_bounds(chosen, cover).all()
+    assert simulate.sees_front(ideal_stations(chosen, X, Z)[1]).all()
+
     # --- plan next from the recorded data (robot poses and the detected target poses), CLI
     robot, sensor = tmp_path / "robot.csv", tmp_path / "sensor.csv"
     write_robot_poses(robot, G)
     write_robot_poses(sensor, C_det)
-    bounds = ",".join(f"{v:.4f}" for v in cover.ravel())
     rc = cli.main(["plan", "next", "--robot", str(robot), "--sensor", str(sensor), "--setup", "eye-in-hand",
                    "--generate", "300", f"--bounds={bounds}", "--refine", "0", "-o", str(tmp_path / "next.csv")])
     out = capsys.readouterr()

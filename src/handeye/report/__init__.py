@@ -5,7 +5,9 @@ script that lets the 3D view be turned (the static SVG is complete without it). 
 the result (X and Z, frames, units, uncertainty when the result holds one), per-station
 residual plots, a 3D view of the base, gripper, camera and target frames, rejected stations
 and why, motion diagnostics and warnings, and any ``timesync``, ``doctor``, ``sensitivity`` or
-``plan`` sections of the result.
+``plan`` sections of the result.  Sensitivity studies and plans are drawn as tables and plots
+(:mod:`handeye.report.studies`), and a plan's chosen poses join the 3D view.  Stations are
+counted from 1 in everything drawn.
 
 Input is the result dict (:func:`handeye.io.read_result`, or ``Calibration.to_dict()``).
 """

@@ -134,12 +134,25 @@ def _per_axis(sec: dict) -> str:
             + "<div class='plots'>" + "".join(out) + "</div>")
 
 
+def _index_base(sec: dict) -> int:
+    """The base of the stored station numbers (0 unless the file says ``station_index_base: 1``)."""
+    return 1 if sec.get("station_index_base") == 1 else 0
+
+
+def _by_station(rows: list, sec: dict) -> tuple[dict, int]:
+    """Rows keyed by their 0-based station index, and the number of stations."""
+    base = _index_base(sec)
+    by = {r["station"] - base: r for r in rows if r["station"] - base >= 0}
+    n = max([int(sec.get("n_stations") or 0)] + [i + 1 for i in by])
+    return by, n
+
+
 def _influence(sec: dict) -> str:
     infl = [r for r in sec.get("influence") or [] if isinstance(r, dict) and isinstance(r.get("station"), int)]
     if not infl:
         return ""
-    n = max(int(sec.get("n_stations") or 0), max(r["station"] for r in infl) + 1)
-    by = {r["station"]: r for r in infl}
+    by, n = _by_station(infl, sec)
+    one = 1 - _index_base(sec)
     essential = [s for s, r in by.items() if r.get("essential")]
     out = ["<h3>Per-station influence (leave one out)</h3>",
            "<p class='muted'>How much larger the median error of X gets without each station (stations counted "
@@ -153,7 +166,7 @@ def _influence(sec: dict) -> str:
     worst = [r for r in infl if not r.get("essential")][:3]
     if worst:
         out.append("<p>Least useful: " + ", ".join(
-            f"station {r['station'] + 1} (rotation {100 * r['influence_rot']:+.1f}%, translation "
+            f"station {r['station'] + one} (rotation {100 * r['influence_rot']:+.1f}%, translation "
             f"{100 * r['influence_trans']:+.1f}%)" for r in worst) + ".</p>")
     if essential:
         out.append("<p class='warn'>Essential: " + ", ".join(f"station {s + 1}" for s in sorted(essential))
@@ -165,8 +178,7 @@ def _data_influence(sec: dict) -> str:
     rows = [r for r in sec.get("data_influence") or [] if isinstance(r, dict) and isinstance(r.get("station"), int)]
     if not rows:
         return ""
-    n = max(int(sec.get("n_stations") or 0), max(r["station"] for r in rows) + 1)
-    by = {r["station"]: r for r in rows}
+    by, n = _by_station(rows, sec)
     out = ["<h3>Influence on the recorded data</h3><p class='muted'>How far X moves when each station is left out "
            "of the actual measurements (stations counted from 1).</p>"]
     for key, what, unit in (("change_rot_deg", "rotation", "deg"), ("change_trans_mm", "translation", "mm")):
