@@ -20,10 +20,14 @@ Pairing strategies
 ``"auto"`` (default)
     ``"all"`` up to :data:`AUTO_ALL_MAX` stations, ``"strided"`` above.
 
-Except for ``"consecutive"`` and ``"reference"``, whose meaning is tied to the given order,
-pairs are formed in a canonical station order (lexicographic on the pose values), so the motion
-set, and therefore every solver's result, does not depend on the order in which the stations are
-listed.
+Pairs are formed in the given station order; no canonical re-sorting is done, because a sort on
+pose values flips when noise reorders two nearly equal keys and would make X jump for a tiny change
+of the data.  The result is nevertheless independent of the station order for ``"all"`` (and so
+``"auto"`` up to :data:`AUTO_ALL_MAX` stations): re-listing the stations only reverses the direction
+of some motions, ``(A, B) -> (A^-1, B^-1)``, and every solver is symmetric in the direction of a
+motion (the rotation equations are invariant under it; the translation least squares of
+:func:`handeye.solvers.translation.solve_translation` stacks both directions).  ``"consecutive"``,
+``"reference"`` and ``"strided"`` choose *which* stations are paired from the given order.
 """
 
 from __future__ import annotations
@@ -47,19 +51,10 @@ def normalize_setup(setup: str) -> str:
     return s
 
 
-def canonical_order(base_T_gripper: np.ndarray, cam_T_target: np.ndarray) -> np.ndarray:
-    """A station order that depends only on the pose values, not on how they were listed."""
-    keys = np.concatenate(
-        [base_T_gripper[..., :3, :].reshape(len(base_T_gripper), -1),
-         cam_T_target[..., :3, :].reshape(len(cam_T_target), -1)], axis=1
-    )
-    return np.lexsort(keys.T[::-1])
-
-
 def station_pairs(n: int, pairing: str = "auto", *, reference: int = 0, order=None) -> np.ndarray:
     """Index pairs ``(P, 2)`` of stations for a pairing strategy (see module docstring).
 
-    ``order`` is the canonical station order used by the order-free strategies.
+    ``order`` (optional) relabels the stations: pairs are formed on ``order[k]``.
     """
     if pairing not in PAIRINGS:
         raise HandEyeError(f"pairing must be one of {PAIRINGS}, got {pairing!r}")
@@ -78,7 +73,7 @@ def station_pairs(n: int, pairing: str = "auto", *, reference: int = 0, order=No
         pairing = "all" if n <= AUTO_ALL_MAX else "strided"
     if pairing == "all":
         i, j = np.triu_indices(n, 1)
-    else:  # strided: strides spread over the canonical order, each pair taken once
+    else:  # strided: strides spread over the given order, each pair taken once
         strides = sorted({max(1, n // d) for d in (2, 3, 5, 7)} | {1})[:4]
         k = np.arange(n)
         i = np.concatenate([k for _ in strides])
@@ -131,7 +126,7 @@ def motions_from_poses(
 def build_motions(G: np.ndarray, C: np.ndarray, *, setup: str, pairing: str = "auto", reference: int = 0):
     """:func:`motions_from_poses` for already validated stacks ``(N, 4, 4)`` of equal length."""
     setup = normalize_setup(setup)
-    pairs = station_pairs(len(G), pairing, reference=reference, order=canonical_order(G, C))
+    pairs = station_pairs(len(G), pairing, reference=reference)
     i, j = pairs[:, 0], pairs[:, 1]
     if setup == "eye_to_hand":
         G = se3.inv(G)

@@ -23,7 +23,6 @@ import numpy as np
 
 from . import se3, solvers
 from .errors import HandEyeError
-from .motions import canonical_order
 from .solvers._rotation import nearest_rotation
 
 #: Minimal set: 3 stations give 3 motions about (in general) non-parallel axes.
@@ -44,6 +43,14 @@ FLIP_TOL_DEG = 1.0
 CHI3_MEDIAN = 1.5382
 
 
+def _sampling_order(G: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """A station order that depends only on the pose values (lexicographic), so that the random
+    minimal sets, and the seed they give, do not depend on how the stations were listed.  Only the
+    RANSAC seed uses it: the inliers are then decided by the statistical gate, which is order-free."""
+    keys = np.concatenate([G[:, :3, :].reshape(len(G), -1), C[:, :3, :].reshape(len(C), -1)], axis=1)
+    return np.lexsort(keys.T[::-1])
+
+
 def _hypotheses(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
     """Up to ``k`` distinct triples of station indices ``(K, 3)``."""
     from itertools import combinations
@@ -61,15 +68,15 @@ def ransac(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setup: str =
            n_hypotheses: int = 200, seed: int = 0, method: str = "zhuang_roth") -> dict:
     """LMedS/RANSAC over stations; returns the winning X, Z, initial inlier mask and scales.
 
-    The sampling runs in the canonical station order (:func:`handeye.motions.canonical_order`),
-    so the result does not depend on the order in which stations are listed.
+    The sampling runs in a value-based station order (:func:`_sampling_order`), so the result
+    does not depend on the order in which stations are listed.
     """
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float)
     n = len(G)
     if n < MIN_STATIONS:
         raise HandEyeError(f"robust mode needs at least {MIN_STATIONS} stations to tell outliers from inliers; got {n}")
-    order = canonical_order(G, C)
+    order = _sampling_order(G, C)
     P = G if setup == "eye_in_hand" else se3.inv(G)
     tri = order[_hypotheses(n, n_hypotheses, np.random.default_rng(seed))]          # (K, 3)
     i, j = tri[:, [0, 0, 1]], tri[:, [1, 2, 2]]

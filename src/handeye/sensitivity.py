@@ -31,8 +31,8 @@ uses) costs ``N (N - 1) / 2`` motions per trial: 190 for 20 stations, 1.9 millio
 10,000 trials.  The default here is therefore the calibration's own pairing (so the study
 describes the calibration the user will run), and ``pairing="strided"`` (``4 N`` motions,
 linear cost) is the fast choice for large studies; ``docs/sensitivity.md`` compares their
-accuracy.  The pairs are formed once, from the noise-free stations in canonical order, and
-used for every trial.
+accuracy.  The pairs are formed once, in the given station order (as :func:`handeye.calibrate`
+forms them), and used for every trial.
 
 First-order prediction (:func:`predict`): the Jacobian of the whole pipeline (noisy poses ->
 motions -> solver -> X) with respect to the 12 N noise coordinates is taken by central
@@ -187,9 +187,9 @@ def ideal_stations(base_T_gripper, X, Z, setup: str = "eye_in_hand") -> tuple[np
 
 
 def station_pairs(G: np.ndarray, C: np.ndarray, pairing: str) -> np.ndarray:
-    """Pairs ``(M, 2)`` of :func:`handeye.motions.station_pairs` in the canonical order of the
-    noise-free stations (the same for every trial)."""
-    return motions.station_pairs(len(G), pairing, order=motions.canonical_order(G, C))
+    """Pairs ``(M, 2)`` of :func:`handeye.motions.station_pairs` in the given station order, as
+    :func:`handeye.calibrate` forms them (the same for every trial)."""
+    return motions.station_pairs(len(G), pairing)
 
 
 def batched_motions(G: np.ndarray, C: np.ndarray, pairs: np.ndarray, setup: str) -> tuple[np.ndarray, np.ndarray]:

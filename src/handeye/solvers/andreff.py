@@ -20,6 +20,10 @@ remove); it is therefore re-solved here from the final rotation
 (:func:`.translation.solve_translation`).  Translations are non-dimensionalized by
 :func:`handeye.solve_axxb`, and the translation rows are weighted against the rotation rows by
 the ratio of their residuals in a first solution (see :func:`joint_solution`).
+
+The translation rows of eq. (10) depend on the direction of a motion; :func:`solve` stacks every
+motion in both directions, ``(A, B)`` and ``(A^-1, B^-1)``, so that X does not depend on which
+station of a pair comes first (the rotation rows are the same in both directions).
 """
 
 from __future__ import annotations
@@ -98,8 +102,9 @@ def joint_solution(A: np.ndarray, B: np.ndarray, *, balance: bool = True) -> tup
 @register("andreff")
 def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Andreff et al. 2001, eq. (10) jointly, the rotation block orthonormalized (det +1), and
-    the translation re-solved from that final rotation (see :func:`joint_solution`)."""
-    M, _ = joint_solution(A, B)
+    the translation re-solved from that final rotation (see :func:`joint_solution`); both
+    directions of every motion are stacked (module docstring)."""
+    M, _ = joint_solution(np.concatenate([A, se3.inv(A)], -3), np.concatenate([B, se3.inv(B)], -3))
     det = np.linalg.det(M)
     if (~np.isfinite(det)).any() or (det < 0.5).any():
         raise SolverError(

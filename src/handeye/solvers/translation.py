@@ -4,6 +4,12 @@ From ``A X = X B`` the translation rows read ``(R_A - I) t_X = R_X t_B - t_A`` f
 motion (Shiu & Ahmad 1989, eq. (8); recalled in Zhuang & Roth 1991).  Stacking two or more
 motions with non-parallel rotation axes gives a full-rank system; it is solved after the
 rotation is final, so an orthonormalized rotation never leaves a bias in the translation.
+
+Symmetric in the direction of a motion.  The reversed motion ``(A^-1, B^-1)`` gives the rows
+``(R_A^T - I) t_X = -R_X R_B^T t_B + R_A^T t_A``, which equal the forward rows (times ``-R_A``)
+only when the rotations fit exactly.  Both directions are stacked, so that the estimate does not
+depend on which station of a pair comes first (re-listing the stations reverses motions); the
+normal matrix is the same for both directions, ``2 I - R_A - R_A^T``.
 """
 
 from __future__ import annotations
@@ -23,15 +29,21 @@ def solve_translation(A: np.ndarray, B: np.ndarray, R_X: np.ndarray, weights=Non
     weights : ndarray, shape (..., M), optional
         Per-motion weights of the stacked rows.
     """
-    C = A[..., :3, :3] - np.eye(3)
-    d = B[..., :3, 3] @ np.swapaxes(R_X, -1, -2) - A[..., :3, 3]
+    RA = A[..., :3, :3]
+    C = RA - np.eye(3)
+    Ct = np.swapaxes(C, -1, -2)
+    tB = B[..., :3, 3] @ np.swapaxes(R_X, -1, -2)                  # R_X t_B
+    d = tB - A[..., :3, 3]
+    # reversed motion: (R_A^T - I) t = R_X t_{B^-1} - t_{A^-1}, t_{B^-1} = -R_B^T t_B, t_{A^-1} = -R_A^T t_A
+    RtB = np.einsum("...mkj,...mk->...mj", B[..., :3, :3], B[..., :3, 3])      # R_B^T t_B
+    dr = np.einsum("...mji,...mj->...mi", RA, A[..., :3, 3]) - RtB @ np.swapaxes(R_X, -1, -2)
+    N = Ct @ C                                                      # = C C^T = 2 I - R_A - R_A^T
+    b = np.einsum("...mij,...mj->...mi", Ct, d) + np.einsum("...mij,...mj->...mi", C, dr)
     if weights is not None:
-        C = C * np.sqrt(weights)[..., None, None]
-        d = d * np.sqrt(weights)[..., None]
-    batch, m = C.shape[:-3], C.shape[-3]
-    Cf = C.reshape(batch + (3 * m, 3))                  # stacked rows, one BLAS product each
-    Ct = np.swapaxes(Cf, -1, -2)
-    return np.linalg.solve(Ct @ Cf, Ct @ d.reshape(batch + (3 * m, 1)))[..., 0]
+        w = np.asarray(weights, float)
+        N = N * w[..., None, None]
+        b = b * w[..., None]
+    return np.linalg.solve(2.0 * N.sum(-3), b.sum(-2)[..., None])[..., 0]
 
 
 def translation_residuals(A: np.ndarray, B: np.ndarray, X: np.ndarray) -> np.ndarray:
