@@ -326,37 +326,43 @@ def calibrate(
         noise = _refine.Noise(**noise)
     n = len(G)
     inl = np.ones(n, bool)
-    if robust:
-        inl = _robust.ransac(G, C, setup=setup, seed=seed)["inliers"]
     extra = {}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        for _ in range(6 if robust else 1):
-            fit = _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, loss,
-                                estimate_scale, _refine)
-            if not robust:
-                break
-            if refine:
-                full = _refine.station_mahalanobis(G, C, fit["X"], fit["Z"], fit["rf"], setup=setup, noise=noise)
-                new = full**2 <= _robust.MAHALANOBIS_GATE
-            else:
-                new = inl
-            if new.sum() < _robust.MIN_STATIONS - 1:
-                raise HandEyeError(f"robust mode kept only {int(new.sum())} of {n} stations as inliers; "
-                                   "the data are too inconsistent to calibrate")
-            if (new == inl).all():
-                break
-            inl = new
+
+    def fit_on(mask):
+        return _fit_stations(G, C, mask, setup, method, pairing, reference, refine, noise, loss,
+                             estimate_scale, _refine)
+
+    test = None
+    robust_note = None
+    if robust and refine:
+        fit, inl, test, ok = _robust.select(fit_on, G, C, setup=setup, noise=noise, seed=seed)
+        if not ok:
+            robust_note = ("robust mode could not fit any subset of the stations reliably; all stations are kept "
+                           "(the plain fit)")
+    elif robust:
+        inl = _robust.ransac(G, C, setup=setup, seed=seed)["inliers"]
+        if inl.sum() < _robust.MIN_STATIONS - 1:
+            raise HandEyeError(f"robust mode kept only {int(inl.sum())} of {n} stations as inliers; "
+                               "the data are too inconsistent to calibrate")
+        fit = fit_on(inl)
+    else:
+        fit = fit_on(inl)
     X, Z, s = fit["X"], fit["Z"], fit["scale"]
     Cs = C.copy()
     Cs[:, :3, 3] *= s
     Zi = (G if setup == "eye_in_hand" else se3.inv(G)) @ X @ Cs
     rot_res, trans_res = se3.pose_error(Zi, Z[None])
-    messages = list(dict.fromkeys(str(w.message) for w in caught))
+    messages = list(fit["warnings"])
+    if robust_note:
+        messages.append(robust_note)
+    diag = fit["diag"]
+    rf = fit["rf"]
     poor = _poor_fit(rot_res[inl], trans_res[inl], Cs[inl])
     if poor:
         messages.append(poor)
-    rf = fit["rf"]
+        diag.implausible.append({"check": "poor_fit", "reason": poor})
+    _plausibility(diag, messages, fit, G[inl], C[inl], setup,
+                  noise.subset(inl) if isinstance(noise, _refine.Noise) else noise, loss, estimate_scale, _refine)
     if rf is not None:
         extra.update(covariance=rf.covariance, covariance_Z=rf.covariance_Z, noise=rf.noise,
                      noise_estimated=rf.noise_estimated, refined=True)
@@ -365,15 +371,14 @@ def calibrate(
     if estimate_scale:
         extra.update(scale=s, scale_std=rf.scale_std if rf is not None else None)
     if robust:
-        full = _refine.station_mahalanobis(G, C, X, Z, rf, setup=setup, noise=noise) if rf is not None else None
-        extra.update(inliers=inl, rejected=_robust.explain(G, C, X, Z, ~inl, inl, setup=setup,
-                                                           mahalanobis=full, scale=s))
+        extra.update(inliers=inl, rejected=_robust.explain(G, C, X, Z, ~inl, inl, setup=setup, test=test, scale=s))
+    messages = list(dict.fromkeys(messages))
     for m in messages:
         warnings.warn(m, diagnostics.NearDegenerateWarning, stacklevel=2)
     return Calibration(
         X=X, Z=Z, setup=setup, method=method, pairing=pairing, n_stations=n,
         n_motions=fit["n_motions"], residual_rot_deg=rot_res, residual_trans_mm=trans_res,
-        diagnostics=fit["diag"], warnings=messages,
+        diagnostics=diag, warnings=messages,
         base_T_gripper=G, cam_T_target=C, **extra,
     )
 
@@ -396,23 +401,102 @@ def _poor_fit(rot_deg: np.ndarray, trans_mm: np.ndarray, cam_T_target: np.ndarra
 
 
 def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, loss, estimate_scale, _refine):
-    """Closed form (+ scale) (+ refinement) on the stations ``inl``."""
+    """Closed form (+ scale) (+ refinement) on the stations ``inl``; the warnings raised while
+    fitting are returned (``"warnings"``), not emitted."""
     Gi, Ci = G[inl], C[inl]
-    A, B, pairs = motions.build_motions(Gi, Ci, setup=setup, pairing=pairing, reference=reference)
-    # with an unknown sensor scale, robot and sensor translations may differ by any factor
-    X, diag = _solve_axxb(A, B, method, False, True, units=not estimate_scale)
-    diag.sigma_min_G = diagnostics.sigma_min_G(A, B, X[:3, :3])
-    s = 1.0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        A, B, pairs = motions.build_motions(Gi, Ci, setup=setup, pairing=pairing, reference=reference)
+        # with an unknown sensor scale, robot and sensor translations may differ by any factor
+        X, diag = _solve_axxb(A, B, method, False, True, units=not estimate_scale)
+        diag.sigma_min_G = diagnostics.sigma_min_G(A, B, X[:3, :3])
+        s = 1.0
+        if estimate_scale:
+            t, s = _refine.solve_translation_and_scale(A, B, X[:3, :3])
+            X = se3.make(X[:3, :3], t)
+        Cs = Ci.copy()
+        Cs[:, :3, 3] *= s
+        Z, Zi = target_pose(Gi, Cs, X, setup)
+        # Lemma 2 judged against the noise, on the closed form (before a refinement that would
+        # wander along the undetermined direction): refuse when the axis spread is within the
+        # noise.  Skipped when the rotations do not fit at all (a convention mistake: the
+        # residuals say nothing about the noise).
+        rvec = se3.log_so3(Zi[:, :3, :3] @ Z[:3, :3].T)
+        if np.degrees(np.sqrt(np.mean(np.sum(rvec**2, -1)))) <= POOR_FIT_DEG:
+            P = Gi if setup == "eye_in_hand" else se3.inv(Gi)
+            diag.degeneracy = diagnostics.planarity_test(P[:, :3, :3], Ci[:, :3, :3], rvec)
+            if not diag.degeneracy["determined"]:
+                raise diagnostics.degenerate_error(diag.degeneracy)
+        rf = None
+        if refine:
+            sub = noise.subset(inl) if isinstance(noise, _refine.Noise) else noise
+            rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss,
+                                estimate_scale=estimate_scale, scale0=s)
+            X, Z, s = rf.X, rf.Z, rf.scale
+    return {"X": X, "Z": Z, "scale": s, "rf": rf, "diag": diag, "n_motions": len(A), "A": A, "B": B,
+            "pairs": pairs, "warnings": list(dict.fromkeys(str(w.message) for w in caught))}
+
+
+#: Residuals whose total chi-square under a *given* noise model has a p-value below this are
+#: far beyond that noise.
+GIVEN_NOISE_ALPHA = 1e-6
+
+
+def _closed_form_scale(A, B, pairs, R_X, n, _refine) -> tuple[float, float | None]:
+    """Scale of Shiu & Ahmad's translation equations (:func:`handeye.refine.solve_translation_and_scale`)
+    with a jackknife standard deviation over the stations (the all-pairs motions are correlated,
+    so the least-squares formula would understate it)."""
+    _, s = _refine.solve_translation_and_scale(A, B, R_X)
+    loo = []
+    for i in range(n):
+        keep = (pairs != i).all(axis=1)
+        if keep.sum() >= 2:
+            try:
+                loo.append(_refine.solve_translation_and_scale(A[keep], B[keep], R_X)[1])
+            except HandEyeError:
+                return s, None
+    loo = np.asarray(loo)
+    if len(loo) < 3:
+        return s, None
+    return s, float(np.sqrt((len(loo) - 1) / len(loo) * np.sum((loo - loo.mean()) ** 2)))
+
+
+def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale, _refine) -> None:
+    """The checks that make a result implausible (``diag.implausible``): the scale check, the
+    residuals' chi-square against a given noise model, implausible magnitudes.  Warnings are
+    appended to ``messages``."""
+    dist = float(np.median(np.linalg.norm(C[:, :3, 3], axis=-1)))
+    if dist > diagnostics.MAX_PLAUSIBLE_M:
+        m = (f"the camera-target distances are implausible for metres (median {dist:.4g} m): the files are probably "
+             "in millimetres read as metres; pass --units mm (robot and sensor) or give the files a 'units: mm' key")
+        messages.append(m)
+        diag.implausible.append({"check": "units", "reason": m})
+    rf = fit["rf"]
+    if rf is not None and not rf.noise_estimated:
+        from scipy.stats import chi2
+
+        dof = 6 * len(G) - rf.covariance_full.shape[0]
+        p = float(chi2.sf(rf.cost, dof))
+        if p < GIVEN_NOISE_ALPHA:
+            m = (f"the residuals are far beyond the given noise (chi-square {rf.cost:.4g} on {dof} degrees of freedom, "
+                 f"p = {p:.2g}): the noise given is too small, or the data hold outliers or a convention mistake "
+                 "('handeye doctor', --robust)")
+            messages.append(m)
+            diag.implausible.append({"check": "residuals_beyond_noise", "reason": m})
     if estimate_scale:
-        t, s = _refine.solve_translation_and_scale(A, B, X[:3, :3])
-        X = se3.make(X[:3, :3], t)
-    Cs = Ci.copy()
-    Cs[:, :3, 3] *= s
-    Z, _ = target_pose(Gi, Cs, X, setup)
-    rf = None
-    if refine:
-        sub = noise.subset(inl) if isinstance(noise, _refine.Noise) else noise
-        rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss,
-                            estimate_scale=estimate_scale, scale0=s)
-        X, Z, s = rf.X, rf.Z, rf.scale
-    return {"X": X, "Z": Z, "scale": s, "rf": rf, "diag": diag, "n_motions": len(A)}
+        return
+    try:
+        if rf is not None:
+            rs = _refine.refine(G, C, fit["X"], fit["Z"], setup=setup,
+                                noise=noise, loss=loss, estimate_scale=True, scale0=1.0)
+            s, sd, how = rs.scale, rs.scale_std, "maximum likelihood with X and Z"
+        else:
+            s, sd = _closed_form_scale(fit["A"], fit["B"], fit["pairs"], fit["X"][:3, :3], len(G), _refine)
+            how = "least squares on the motions, jackknife over stations"
+    except HandEyeError as e:
+        diag.scale_check = {"scale": None, "consistent": True, "method": f"not determined: {e}"}
+        return
+    diag.scale_check = diagnostics.scale_check(s, sd, how=how)
+    if not diag.scale_check["consistent"]:
+        messages.append(diag.scale_check["message"])
+        diag.implausible.append({"check": "scale", "reason": diag.scale_check["message"]})

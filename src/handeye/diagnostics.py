@@ -20,6 +20,20 @@ measured rather than only tested, so that nearly degenerate data can be flagged:
 ``translation_observability``
     Square root of the smallest eigenvalue of ``sum (R_A - I)^T (R_A - I) / M``: how well the
     stacked translation system of Shiu & Ahmad determines ``t_X``; 0 along a common axis.
+
+Judged against the noise (set by :func:`handeye.calibrate` after the fit):
+
+``degeneracy`` (:func:`planarity_test`)
+    Whether the spread of the rotation axes is more than the pose noise explains.  An axis
+    spread of a few hundredths of a degree is noise, not information: if the spread is within
+    what the noise explains, the data are refused (:class:`DegenerateMotionError`).
+``scale_check`` (:func:`scale_check`)
+    The sensor-to-robot translation scale estimated alongside X, with its uncertainty; a scale
+    that differs from 1 beyond its uncertainty and by more than :data:`SCALE_TOLERANCE` means a
+    target printed or measured at the wrong size, a wrong focal length, or wrong robot units.
+``implausible``
+    The checks the result fails (``{"check", "reason"}``): residuals far beyond the noise, the
+    scale check, implausible magnitudes.  The CLI exits with status 3 and withholds its exports.
 """
 
 from __future__ import annotations
@@ -47,6 +61,15 @@ ANGLE_MISMATCH_DEG = 2.0
 #: Robot and sensor motion translations differing in median size by more than this factor
 #: suggest that one side is in millimetres and the other in metres.
 UNIT_RATIO = 30.0
+#: Significance level of the degeneracy test: the axis spread counts as information only if pure
+#: noise would produce it with probability below this.
+DEGENERACY_ALPHA = 1e-3
+#: The scale check warns when the sensor-to-robot scale differs from 1 by more than this
+#: (relative) and by more than :data:`SCALE_Z` of its standard deviations.
+SCALE_TOLERANCE = 0.01
+SCALE_Z = 3.29
+#: A median camera-target distance above this (metres) is implausible: millimetres read as metres.
+MAX_PLAUSIBLE_M = 20.0
 
 
 @dataclass
@@ -66,6 +89,9 @@ class MotionDiagnostics:
     translation_observability: float
     sigma_min_G: float | None = None
     warnings: list = field(default_factory=list)
+    degeneracy: dict | None = None
+    scale_check: dict | None = None
+    implausible: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return {k: (float(v) if isinstance(v, (np.floating, float)) else v) for k, v in self.__dict__.items()}
@@ -182,3 +208,114 @@ def sigma_min_G(A: np.ndarray, B: np.ndarray, R_X: np.ndarray) -> float:
     G = se3.skew(kA + kB)
     lam = np.linalg.eigvalsh(np.einsum("mki,mkj->ij", G, G))
     return float(np.sqrt(max(lam[0], 0.0) / keep.sum()))
+
+
+def _off_axis(R: np.ndarray, side: str) -> tuple[float, np.ndarray]:
+    """``Q = 4 (l_2 + l_3)`` of the quaternion-vector scatter of station rotations about their
+    chordal mean, and the dominant axis.
+
+    ``side="right"``: rotations ``Rbar^T R_i`` (robot side, motions ``R_i^T R_j``); ``"left"``:
+    ``R_i Rbar^T`` (sensor side, motions ``R_i R_j^T``).  If every motion turns about one axis k,
+    these rotations all turn about k and their quaternion vectors ``sin(theta/2) k`` lie on one
+    line; a rotation noise ``Exp(e)`` moves the vector by ``e/2`` off that line whatever the
+    angle (to first order), so ``Q`` is the sum of squared off-axis noise: about
+    ``sigma^2 chi^2(2 N - 4)`` (2 N off-axis coordinates less 2 for the mean and 2 for the axis).
+    """
+    from scipy.spatial.transform import Rotation
+
+    Rbar = Rotation.from_matrix(R).mean().as_matrix()
+    Rel = Rbar.T @ R if side == "right" else R @ Rbar.T
+    v = se3.quat_from_matrix(Rel)[:, :3]
+    lam, vec = np.linalg.eigh(v.T @ v)
+    return 4.0 * float(max(lam[0], 0.0) + max(lam[1], 0.0)), vec[:, -1]
+
+
+def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.ndarray, *,
+                   alpha: float = DEGENERACY_ALPHA) -> dict:
+    """Is the spread of the rotation axes more than the noise explains?
+
+    Zhuang & Roth 1991, Lemma 2, judged against the noise: the rotation of X about a common
+    axis k is fixed only by the components of the motion axes off k, so these must be beyond
+    noise.  On each side the off-axis scatter ``Q`` (:func:`_off_axis`) of the N stations is
+    compared with the rotation noise of the fit: ``sigma^2 = sum |r_i|^2 / (3 N - 6)`` from the
+    per-station rotation residuals ``r_i`` (robot plus sensor noise, per axis; 3 N - 6 degrees of
+    freedom for the rotations of X and Z).  Under "all axes parallel", ``Q / sigma^2`` is at most
+    ``(2 N - 4) F(2 N - 4, 3 N - 6)`` (each side's own noise is at most the sum).  The smaller of
+    the two sides' statistics is tested (both carry the true spread; each side adds only its own
+    noise), and the axes are ``determined`` only if it exceeds the ``1 - alpha`` quantile.
+
+    Parameters
+    ----------
+    robot_R : (N, 3, 3)
+        Robot-frame rotations ``P_i`` (motions ``A = P_i^-1 P_j``).
+    sensor_R : (N, 3, 3)
+        Sensor rotations ``cam_T_target`` (motions ``B = C_i C_j^-1``).
+    rot_residuals : (N, 3)
+        Rotation residual vectors (rad) of the fitted X, Z.
+
+    Returns
+    -------
+    dict
+        ``determined``, ``statistic`` (``min Q / sigma^2``), ``threshold``, ``p_value``, ``dof``,
+        ``off_axis_rms_deg`` (rms off-axis tilt of the station rotations, the smaller side),
+        ``noise_explains_deg`` (what noise alone gives), ``noise_rot_deg`` (sigma), ``axis``
+        (the common axis in the robot motion frame).
+    """
+    from scipy.stats import f as fdist
+
+    n = len(robot_R)
+    df, dres = 2 * n - 4, 3 * n - 6
+    qa, axis = _off_axis(robot_R, "right")
+    qb, _ = _off_axis(sensor_R, "left")
+    s2 = float(np.sum(rot_residuals**2)) / dres
+    axis = axis * np.sign(axis[np.argmax(np.abs(axis))])
+    q = min(qa, qb)
+    if df <= 0 or dres <= 0:
+        return {"determined": True, "statistic": None, "threshold": None, "p_value": None, "dof": [df, dres],
+                "axis": axis.tolist()}
+    if s2 <= 0:
+        stat, p = (float("inf"), 0.0) if q > 0 else (0.0, 1.0)
+    else:
+        stat = q / s2
+        p = float(fdist.sf(stat / df, df, dres))
+    thr = float(df * fdist.isf(alpha, df, dres))
+    return {"determined": bool(p < alpha), "statistic": float(stat), "threshold": thr, "p_value": p,
+            "dof": [df, dres], "off_axis_rms_deg": float(np.degrees(np.sqrt(q / n))),
+            "noise_explains_deg": float(np.degrees(np.sqrt(s2 * df / n))),
+            "noise_rot_deg": float(np.degrees(np.sqrt(s2))), "axis": axis.tolist()}
+
+
+def degenerate_error(test: dict) -> DegenerateMotionError:
+    """The refusal for :func:`planarity_test` data whose axis spread is within the noise."""
+    axis = np.asarray(test["axis"])
+    return DegenerateMotionError(
+        f"the motion axes are parallel within the noise: the station rotations leave the common axis "
+        f"{np.round(axis, 4).tolist()} (robot motion frame) by {test['off_axis_rms_deg']:.3g} deg rms, "
+        f"no more than the pose noise of {test['noise_rot_deg']:.3g} deg per station explains "
+        f"({test['noise_explains_deg']:.3g} deg; p = {test['p_value']:.3g}, Zhuang & Roth 1991, Lemma 2 judged "
+        "against the noise). The rotation of X about this axis and the translation of X along it are "
+        "not determined by the data (planar or SCARA-like motion); any value would fit. Add stations that "
+        "rotate the gripper about an axis clearly different from it (tilt the gripper by 30 degrees or more "
+        "about a perpendicular axis).", "parallel_axes", unobservable_axis=axis)
+
+
+def scale_check(scale: float, std: float | None, *, how: str) -> dict:
+    """The sensor-to-robot translation scale with its uncertainty, judged against 1.
+
+    ``consistent`` is False when ``|s - 1|`` exceeds both :data:`SCALE_TOLERANCE` and
+    :data:`SCALE_Z` standard deviations; ``message`` then names the likely causes.
+    """
+    dev = scale - 1.0
+    sd = float("nan") if std is None else float(std)
+    beyond = abs(dev) > SCALE_TOLERANCE and (std is None or not np.isfinite(sd) or abs(dev) > SCALE_Z * sd)
+    out = {"scale": float(scale), "std": None if std is None else sd, "method": how,
+           "tolerance": SCALE_TOLERANCE, "z": SCALE_Z, "consistent": not beyond}
+    if beyond:
+        longer = "longer" if dev > 0 else "shorter"
+        sdtxt = f" +- {100 * sd:.2g} %" if std is not None and np.isfinite(sd) else ""
+        out["message"] = (
+            f"the sensor's translations are {100 * abs(dev):.3g}{sdtxt} % {longer} than the robot's (sensor-to-robot "
+            f"scale {scale:.4f}, estimated with X; 1 expected): the target's square or tag size is probably wrong "
+            "(printed boards are often scaled: measure a square), or the camera's focal length, or the robot's "
+            "units; X's translation absorbs the mismatch")
+    return out

@@ -10,9 +10,15 @@ motion it takes part in, so outliers are found per station, not per motion.
    normalized by the best medians over hypotheses; least median of the summed squares wins
    (no threshold to tune, up to 50% outliers).
 3. Inliers of the winner (a loose chi-square gate on its robust scales) seed the
-   maximum-likelihood refinement (:func:`handeye.refine.refine`); every station is then judged
-   by its Mahalanobis residual under the refined noise model, and refinement and judgement are
-   repeated until the inlier set is stable.
+   maximum-likelihood refinement (:func:`handeye.refine.refine`).
+4. Every station is then judged statistically against a fit and a noise level from the *other*
+   stations (:func:`station_test`, leave-one-out): a station in the fit by its externally
+   studentized residual, one outside it by its prediction residual, each with the F
+   distribution of the noise level's degrees of freedom, at a level corrected for testing N
+   stations (Sidak).  Refinement and judgement are repeated until the inlier set is stable
+   (:func:`select`).  Clean data therefore keep all their stations (a good station is rejected
+   with probability about :data:`FAMILY_ALPHA` / N), while a gross outlier, judged against a noise
+   level it did not inflate, is far beyond the gate.
 
 Each rejected station gets a reason (:func:`explain`).
 """
@@ -22,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import se3, solvers
-from .errors import HandEyeError
+from .errors import DegenerateMotionError, HandEyeError
 from .solvers._rotation import nearest_rotation
 
 #: Minimal set: 3 stations give 3 motions about (in general) non-parallel axes.
@@ -32,9 +38,11 @@ MIN_STATIONS = 6
 #: Gate on the robust-scale-normalized squared residual of the RANSAC winner (6 dof, loose:
 #: the refined Mahalanobis test decides).
 RANSAC_GATE = 40.0
-#: Mahalanobis gate (squared, 6 dof) under the refined noise model: chi2_6(0.9999), so that a
-#: good station is rejected about once in 10^4 (gross errors lie far beyond it).
-MAHALANOBIS_GATE = 27.856
+#: Family-wise level of the station tests: the probability that a clean data set loses any
+#: station (Sidak-corrected over the N stations tested).
+FAMILY_ALPHA = 0.01
+#: Most refinement/judgement rounds of :func:`select`.
+MAX_ROUNDS = 10
 #: A rejected station within this many degrees (or twice the inliers' largest rotation
 #: residual) of the predicted pose's planar-ambiguity twin is called a flipped target.  The twin
 #: moves with the line of sight, so noise on the translation moves it further than the pose.
@@ -142,7 +150,7 @@ def flipped_target_pose(cam_T_target: np.ndarray) -> np.ndarray:
 
 def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray, Z: np.ndarray,
             rejected: np.ndarray, inliers: np.ndarray, *, setup: str = "eye_in_hand",
-            mahalanobis: np.ndarray | None = None, scale: float = 1.0) -> list[dict]:
+            test: dict | None = None, scale: float = 1.0) -> list[dict]:
     """A reason for every rejected station.
 
     * ``flipped_target``: the measured target pose is far from the predicted one
@@ -151,6 +159,8 @@ def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray,
     * ``mispaired``: the sensor pose fits another station's robot pose: timestamps or pairing off.
     * ``inconsistent``: neither; the robot pose or the target pose is wrong (they cannot be told
       apart from the pair alone), with the rotation and translation residuals.
+
+    ``test`` (:func:`station_test`) adds each station's statistic and p-value to its reason.
     """
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float).copy()
@@ -167,8 +177,9 @@ def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray,
     out = []
     for i in np.flatnonzero(rejected):
         what = f"rotation residual {r_rot[i]:.3g} deg, translation residual {r_tr[i]:.3g} mm"
-        if mahalanobis is not None:
-            what += f", Mahalanobis distance {mahalanobis[i]:.3g} (gate {np.sqrt(MAHALANOBIS_GATE):.3g})"
+        if test is not None:
+            what += (f", leave-one-out statistic {test['statistic'][i]:.3g} on {int(test['dof'][i])} dof, "
+                     f"p = {test['p_value'][i]:.2g} below the gate {test['alpha']:.2g}")
         if r_flip[i] < min(max(2.0 * tol_rot, FLIP_TOL_DEG), 0.2 * r_rot[i]) and r_tr[i] < max(tol_tr, 0.05 * 1000 * np.linalg.norm(Cpred[i, :3, 3])):
             out.append({"station": int(i), "kind": "flipped_target",
                         "reason": f"flipped planar-target pose (PnP ambiguity): the measured target pose is "
@@ -193,3 +204,121 @@ def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray,
                     "reason": f"robot and sensor poses disagree in {kind} with every other station: a wrong "
                               f"robot pose or a bad target detection ({what})"})
     return out
+
+
+def station_test(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, rf, inliers: np.ndarray, *,
+                 setup: str = "eye_in_hand", noise=None, family_alpha: float = FAMILY_ALPHA) -> dict:
+    """Leave-one-out test of every station against the refinement ``rf`` on ``inliers``.
+
+    With residual ``r_i``, its noise covariance ``S_i`` and ``V_i = J_i H^-1 J_i^T`` (the fit's
+    uncertainty at station i, ``H`` the Gauss-Newton information), the Gauss-Markov deletion
+    identities (e.g. Cook & Weisberg 1982, "Residuals and influence in regression", ch. 2;
+    Koch 1999, "Parameter estimation and hypothesis testing in linear models", sec. 4.4) give,
+    without refitting:
+
+    * a station in the fit: its residual from the fit *without* it has the statistic
+      ``D_i = r_i^T (S_i - V_i)^-1 r_i`` (the studentized residual), and the chi-square of the
+      others is ``chi2 - D_i``, so with the level re-estimated from them
+      ``t_i = D_i (dof - k) / (dof - D_i)``, ``t_i / k ~ F(k, dof - k)``;
+    * a station outside the fit: ``D_i = r_i^T (S_i + V_i)^-1 r_i``, ``D_i / k ~ F(k, dof)``;
+    * a given noise level: ``D_i ~ chi2(k)``.
+
+    ``k`` is 6 less the directions the fit determines entirely (leverage 1).  The linearization
+    and the estimated shape of the noise model make these approximate.  A station is ``passed``
+    if its p-value is at least ``1 - (1 - family_alpha)^(1/N)`` (Sidak over N stations).
+    """
+    from scipy.stats import chi2, f as fdist
+
+    from . import refine as _refine
+
+    G = np.asarray(base_T_gripper, float)
+    C = np.asarray(cam_T_target, float)
+    n = len(G)
+    P = _refine.robot_frame_poses(G, setup)
+    est_scale = rf.scale_std is not None
+    J, Jg, Js, r = _refine._jacobians(P, C, rf.X, rf.Z, rf.scale, setup, est_scale)
+    if rf.kind is not None:
+        S = np.tensordot(rf.theta, _refine._component_matrices(rf.kind, Jg, Js), 1)
+    else:
+        Cg, Cs = noise.covariances(n)
+        S = Jg @ Cg @ np.swapaxes(Jg, -1, -2) + Js @ Cs @ np.swapaxes(Js, -1, -2)
+    V = J @ rf.covariance_full @ np.swapaxes(J, -1, -2)
+    # whiten by S: the test is on the eigenvalues h of S^-1/2 V S^-1/2 (leverages)
+    L = np.linalg.cholesky(S + 1e-300 * np.eye(6))
+    Li = np.linalg.inv(L)
+    Vw = Li @ V @ np.swapaxes(Li, -1, -2)
+    rw = (Li @ r[:, :, None])[:, :, 0]
+    h, U = np.linalg.eigh(0.5 * (Vw + np.swapaxes(Vw, -1, -2)))
+    u = np.einsum("nki,nk->ni", U, rw) ** 2                       # squared components along U
+    inl = np.asarray(inliers, bool)
+    live = np.where(inl[:, None], h < 1.0 - 1e-6, True)
+    denom = np.where(inl[:, None], 1.0 - h, 1.0 + h)
+    D = np.sum(np.where(live, u / np.where(live, denom, 1.0), 0.0), axis=1)
+    k = live.sum(1)
+    dof = int(rf.noise.get("dof", 6 * inl.sum() - rf.covariance_full.shape[0])) if rf.noise_estimated else None
+    if dof is None:
+        p = chi2.sf(D, k)
+        stat = D
+    else:
+        rest = dof - D
+        d2 = np.maximum(dof - k, 1)
+        t_in = np.where(rest > 0, D * d2 / np.where(rest > 0, rest, 1.0), np.inf)
+        stat = np.where(inl, t_in, D)
+        p = np.where(inl, fdist.sf(t_in / k, k, d2), fdist.sf(D / k, k, max(dof, 1)))
+    alpha = 1.0 - (1.0 - family_alpha) ** (1.0 / n)
+    return {"statistic": stat, "dof": k, "p_value": p, "alpha": alpha, "passed": p >= alpha}
+
+
+def select(fit_on, base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setup: str = "eye_in_hand",
+           noise=None, seed: int = 0):
+    """Inlier stations by refinement and :func:`station_test` until the set is stable.
+
+    ``fit_on(mask)`` fits the stations ``mask`` and returns a dict with the refinement ``"rf"``.
+    Seeded by :func:`ransac`; if that seed cannot be fitted (weak motions make minimal sets
+    meaningless), the rounds start from all stations, and if no inlier set can be fitted the
+    full fit is kept with ``ok=False``: robust mode never fails where the plain fit works.
+
+    Returns ``(fit, inliers, test, ok)``.
+    """
+    G = np.asarray(base_T_gripper, float)
+    C = np.asarray(cam_T_target, float)
+    n = len(G)
+    if n < MIN_STATIONS:
+        raise HandEyeError(f"robust mode needs at least {MIN_STATIONS} stations to tell outliers from inliers; got {n}")
+    everything = np.ones(n, bool)
+
+    def rounds(inl):
+        seen = []
+        fit = None
+        for _ in range(MAX_ROUNDS):
+            if inl.sum() < MIN_STATIONS - 1:
+                return None
+            fit = fit_on(inl)
+            test = station_test(G, C, fit["rf"], inl, setup=setup, noise=noise)
+            new = test["passed"]
+            if (new == inl).all():
+                return fit, inl, test
+            key = new.tobytes()
+            if key in seen:                      # a cycle: keep the larger set of the cycle
+                inl = inl | new
+                fit = fit_on(inl)
+                return fit, inl, station_test(G, C, fit["rf"], inl, setup=setup, noise=noise)
+            seen.append(key)
+            inl = new
+        return fit, inl, station_test(G, C, fit["rf"], inl, setup=setup, noise=noise)
+
+    starts = []
+    try:
+        starts.append(ransac(G, C, setup=setup, seed=seed)["inliers"])
+    except (HandEyeError, np.linalg.LinAlgError):
+        pass
+    starts.append(everything)
+    for start in starts:
+        try:
+            out = rounds(start.copy())
+        except (DegenerateMotionError, HandEyeError, np.linalg.LinAlgError):
+            out = None
+        if out is not None:
+            return (*out, True)
+    fit = fit_on(everything)
+    return fit, everything, station_test(G, C, fit["rf"], everything, setup=setup, noise=noise), False

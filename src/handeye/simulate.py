@@ -93,6 +93,36 @@ def stations(
     return Stations(base_T_gripper, cam_T_target, X, Z, setup)
 
 
+def planar_stations(
+    rng: np.random.Generator,
+    n: int,
+    *,
+    tilt_deg: float = 0.0,
+    height=(0.35, 0.5),
+    reach: float = 0.15,
+) -> Stations:
+    """``n`` noise-free eye-in-hand stations of a SCARA-like robot: the gripper points down and
+    turns about the base z axis only (plus a tilt about a random horizontal axis, uniform in
+    ``+-tilt_deg``, for nearly planar sets), above a target lying on the table.
+
+    With ``tilt_deg=0`` every motion rotates about base z: Zhuang & Roth 1991, Lemma 2 fails, and
+    the rotation of X about that axis and its translation along it are not determined.
+    """
+    X = se3.make(se3.rot(rng.normal(size=3), np.radians(rng.uniform(5.0, 20.0))),
+                 rng.uniform(-0.06, 0.06, 3))
+    down = se3.rot(np.array([1.0, 0.0, 0.0]), np.pi)                 # z pointing down
+    Z = se3.make(down @ se3.rot(np.array([0.0, 0.0, 1.0]), rng.uniform(-np.pi, np.pi)),
+                 np.array([0.5, 0.0, 0.0]) + rng.uniform(-0.02, 0.02, 3) * [1, 1, 0])
+    phi = rng.uniform(-np.pi, np.pi, n)
+    ax = rng.normal(size=(n, 3)) * [1, 1, 0]
+    tilt = np.radians(rng.uniform(-tilt_deg, tilt_deg, n))
+    R = se3.rot(np.broadcast_to([0.0, 0.0, 1.0], (n, 3)), phi) @ se3.rot(ax, tilt) @ down
+    p = Z[:3, 3] + np.column_stack([rng.uniform(-reach, reach, (n, 2)), rng.uniform(*height, n)])
+    G = se3.make(R, p)
+    C = se3.inv(G @ X) @ Z
+    return Stations(G, C, X, Z, "eye_in_hand")
+
+
 def add_noise(
     rng: np.random.Generator,
     st: Stations,
