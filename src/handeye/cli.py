@@ -1,7 +1,9 @@
 """The ``handeye`` command: parses arguments, calls the library, formats output.
 
 Exit codes: 0 success, 1 the data or a file is bad (one line on stderr says what and where),
-2 the command line is wrong.
+2 the command line is wrong, 3 a result was computed but is implausible (residuals far beyond the
+noise, the scale check failed, implausible magnitudes): the result file and report are written for
+diagnosis, the exports (TF, URDF, launch, matrices) are withheld unless ``--force``.
 """
 
 from __future__ import annotations
@@ -113,6 +115,39 @@ def _add_calibrate(sub) -> None:
     p.set_defaults(func=_run_calibrate)
 
 
+#: Exit status of an implausible result (written for diagnosis, exports withheld unless --force).
+EXIT_IMPLAUSIBLE = 3
+
+
+def _implausible(data: dict) -> list:
+    """The failed plausibility checks of a result dict (``diagnostics.implausible``)."""
+    diag = data.get("diagnostics") if isinstance(data, dict) else None
+    found = diag.get("implausible") if isinstance(diag, dict) else None
+    return [f for f in found if isinstance(f, dict)] if isinstance(found, list) else []
+
+
+def _gate_exports(data: dict, args) -> list:
+    """The exports to write: none for an implausible result unless ``--force``."""
+    return list(args.export) if args.force or not _implausible(data) else []
+
+
+def _implausible_exit(data: dict, args) -> int:
+    """Exit status 3 with a note on stderr for an implausible result, else 0."""
+    bad = _implausible(data)
+    if not bad:
+        return 0
+    what = "; ".join(f"{b.get('check')}: {b.get('reason')}" for b in bad)
+    if args.export and not args.force:
+        held = f" The exports ({', '.join(args.export)}) were NOT written; pass --force to write them anyway."
+    elif args.export:
+        held = " --force: the exports were written anyway."
+    else:
+        held = ""
+    print(f"handeye: implausible result (exit status {EXIT_IMPLAUSIBLE}): {what}. The result file and report, if "
+          f"asked for, are written for diagnosis.{held}", file=sys.stderr)
+    return EXIT_IMPLAUSIBLE
+
+
 def _add_outputs(p) -> None:
     from .io.exports import FORMATS
 
@@ -120,6 +155,9 @@ def _add_outputs(p) -> None:
     p.add_argument("--export", action="append", default=[], metavar="[FORMAT:]FILE",
                    help=f"export X (repeatable); FORMAT one of {', '.join(FORMATS)}, else from the file name "
                         "(.urdf, .xacro, .launch.py, .sh, .txt, .json, .yaml)")
+    p.add_argument("--force", action="store_true",
+                   help=f"write the exports even when the result is implausible (the exit status is still "
+                        f"{EXIT_IMPLAUSIBLE})")
 
 
 def _load_inputs(args):
@@ -158,7 +196,7 @@ def _run_calibrate(args) -> int:
         result = calibrate(G, C, setup=args.setup.replace("-", "_"), method=args.method, pairing=args.pairing,
                            **options)
     data = result_dict(result, inputs=inputs, extra=extra)
-    written = write_outputs(data, output=args.output, report=args.report, exports=args.export,
+    written = write_outputs(data, output=args.output, report=args.report, exports=_gate_exports(data, args),
                              protect=list(inputs.values()))
     if not args.quiet:
         if "timesync" in extra:
@@ -168,7 +206,7 @@ def _run_calibrate(args) -> int:
         print(result.summary())
         for p in written:
             print(f"written: {p}")
-    return 0
+    return _implausible_exit(data, args)
 
 
 def _run_calibrate_images(args) -> int:
@@ -205,7 +243,7 @@ def _run_calibrate_images(args) -> int:
     inputs = {"robot": args.robot, "images": args.images,
               "intrinsics": args.intrinsics or "calibrated from the images"}
     data = result_dict(result, inputs=inputs)
-    written = write_outputs(data, output=args.output, report=args.report, exports=args.export,
+    written = write_outputs(data, output=args.output, report=args.report, exports=_gate_exports(data, args),
                              protect=[args.robot])
     if not args.quiet:
         print(result.summary())
@@ -213,7 +251,7 @@ def _run_calibrate_images(args) -> int:
             print(f"overlays written to {args.overlays}")
         for p in written:
             print(f"written: {p}")
-    return 0
+    return _implausible_exit(data, args)
 
 
 def _run_doctor(args) -> int:
@@ -254,6 +292,11 @@ def _run_export(args) -> int:
 
     data = read_result(args.result)
     fmt = args.format or format_from_path(args.output)
+    if _implausible(data) and not args.force:
+        bad = "; ".join(f"{b.get('check')}: {b.get('reason')}" for b in _implausible(data))
+        print(f"handeye: {args.result} holds an implausible result ({bad}); not exported (exit status "
+              f"{EXIT_IMPLAUSIBLE}); pass --force to export it anyway", file=sys.stderr)
+        return EXIT_IMPLAUSIBLE
     write_export(data, args.output, fmt, which=args.which, parent=args.parent_frame, child=args.child_frame,
                  protect=[args.result])
     print(f"written: {args.output} ({fmt}, {args.which})")
@@ -296,13 +339,13 @@ def _run_resolve(args) -> int:
                            **options)
     extra = {k: old[k] for k in ("frame_names", "timesync") if k in old}
     data = result_dict(result, inputs=inputs, extra=extra)
-    written = write_outputs(data, output=args.output, report=args.report, exports=args.export,
+    written = write_outputs(data, output=args.output, report=args.report, exports=_gate_exports(data, args),
                              protect=[args.result, args.add_robot, args.add_sensor])
     if not args.quiet:
         print(result.summary())
         for p in written:
             print(f"written: {p}")
-    return 0
+    return _implausible_exit(data, args)
 
 
 def _add_tools(sub) -> None:
@@ -328,6 +371,8 @@ def _add_tools(sub) -> None:
     e.add_argument("--which", choices=["X", "Z"], default="X", help="transform to export (default X)")
     e.add_argument("--parent-frame", metavar="NAME", help="parent frame name (default: from the result)")
     e.add_argument("--child-frame", metavar="NAME", help="child frame name (default: from the result)")
+    e.add_argument("--force", action="store_true",
+                   help=f"export even an implausible result (one whose calibrate exit status was {EXIT_IMPLAUSIBLE})")
     e.set_defaults(func=_run_export)
 
     s = sub.add_parser("resolve", help="re-solve a saved result with another method or more stations")

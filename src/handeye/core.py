@@ -490,13 +490,14 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
             rs = _refine.refine(G, C, fit["X"], fit["Z"], setup=setup,
                                 noise=noise, loss=loss, estimate_scale=True, scale0=1.0)
             s, sd, how = rs.scale, rs.scale_std, "maximum likelihood with X and Z"
+            dof = rs.noise.get("dof") if rs.noise_estimated else None
         else:
             s, sd = _closed_form_scale(fit["A"], fit["B"], fit["pairs"], fit["X"][:3, :3], len(G), _refine)
-            how = "least squares on the motions, jackknife over stations"
+            how, dof = "least squares on the motions, jackknife over stations", len(G) - 1
     except HandEyeError as e:
         diag.scale_check = {"scale": None, "consistent": True, "method": f"not determined: {e}"}
         return
-    diag.scale_check = diagnostics.scale_check(s, sd, how=how)
+    diag.scale_check = diagnostics.scale_check(s, sd, how=how, dof=dof)
     if not diag.scale_check["consistent"]:
         messages.append(diag.scale_check["message"])
         diag.implausible.append({"check": "scale", "reason": diag.scale_check["message"]})

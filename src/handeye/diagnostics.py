@@ -65,9 +65,10 @@ UNIT_RATIO = 30.0
 #: noise would produce it with probability below this.
 DEGENERACY_ALPHA = 1e-3
 #: The scale check warns when the sensor-to-robot scale differs from 1 by more than this
-#: (relative) and by more than :data:`SCALE_Z` of its standard deviations.
+#: (relative) and beyond its two-sided ``1 - SCALE_ALPHA`` interval (normal, or Student's t when
+#: its standard deviation rests on an estimated noise level).
 SCALE_TOLERANCE = 0.01
-SCALE_Z = 3.29
+SCALE_ALPHA = 1e-3
 #: A median camera-target distance above this (metres) is implausible: millimetres read as metres.
 MAX_PLAUSIBLE_M = 20.0
 
@@ -299,22 +300,27 @@ def degenerate_error(test: dict) -> DegenerateMotionError:
         "about a perpendicular axis).", "parallel_axes", unobservable_axis=axis)
 
 
-def scale_check(scale: float, std: float | None, *, how: str) -> dict:
+def scale_check(scale: float, std: float | None, *, how: str, dof: int | None = None) -> dict:
     """The sensor-to-robot translation scale with its uncertainty, judged against 1.
 
-    ``consistent`` is False when ``|s - 1|`` exceeds both :data:`SCALE_TOLERANCE` and
-    :data:`SCALE_Z` standard deviations; ``message`` then names the likely causes.
+    ``consistent`` is False when ``|s - 1|`` exceeds both :data:`SCALE_TOLERANCE` and ``z``
+    standard deviations, ``z`` the two-sided ``1 - SCALE_ALPHA`` quantile of the normal (or of
+    Student's t with ``dof`` degrees of freedom when the std rests on an estimated noise level);
+    ``message`` then names the likely causes.
     """
+    from scipy.stats import norm, t as student
+
+    z = float(norm.isf(SCALE_ALPHA / 2) if dof is None else student.isf(SCALE_ALPHA / 2, max(int(dof), 1)))
     dev = scale - 1.0
     sd = float("nan") if std is None else float(std)
-    beyond = abs(dev) > SCALE_TOLERANCE and (std is None or not np.isfinite(sd) or abs(dev) > SCALE_Z * sd)
+    beyond = abs(dev) > SCALE_TOLERANCE and (std is None or not np.isfinite(sd) or abs(dev) > z * sd)
     out = {"scale": float(scale), "std": None if std is None else sd, "method": how,
-           "tolerance": SCALE_TOLERANCE, "z": SCALE_Z, "consistent": not beyond}
+           "tolerance": SCALE_TOLERANCE, "z": z, "consistent": not beyond}
     if beyond:
         longer = "longer" if dev > 0 else "shorter"
-        sdtxt = f" +- {100 * sd:.2g} %" if std is not None and np.isfinite(sd) else ""
+        sdtxt = f" (+- {100 * sd:.2g} % 1-sigma)" if std is not None and np.isfinite(sd) else ""
         out["message"] = (
-            f"the sensor's translations are {100 * abs(dev):.3g}{sdtxt} % {longer} than the robot's (sensor-to-robot "
+            f"the sensor's translations are {100 * abs(dev):.3g} %{sdtxt} {longer} than the robot's (sensor-to-robot "
             f"scale {scale:.4f}, estimated with X; 1 expected): the target's square or tag size is probably wrong "
             "(printed boards are often scaled: measure a square), or the camera's focal length, or the robot's "
             "units; X's translation absorbs the mismatch")
