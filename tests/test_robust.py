@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -140,3 +142,77 @@ def test_html_report_marks_the_rejected_stations():
     html = render_report(res.to_dict())
     assert "flipped planar-target pose" in html and "id='uncertainty'" in html
     assert html.count('class="bar rejected"') == 4          # 2 stations, in both residual plots
+
+
+def test_clean_small_sets_keep_their_stations():
+    """Leave-one-out gating with a Sidak-corrected level: 60 clean 8-station sets (480 good
+    stations) lose at most 3 (the old Mahalanobis gate on the station's own fit lost ~7 %)."""
+    from conftest import seeded
+
+    rng = seeded(61)
+    lost = 0
+    for _ in range(60):
+        ns = simulate.add_noise(rng, simulate.stations(rng, 8), robot_rot=np.radians(0.05), robot_trans=3e-4,
+                                sensor_rot=np.radians(0.1), sensor_trans=(3e-4, 3e-4, 1.5e-3))
+        res = handeye.calibrate(ns.base_T_gripper, ns.cam_T_target, robust=True)
+        lost += int((~res.inliers).sum())
+        if res.inliers.all():
+            np.testing.assert_allclose(res.X, handeye.calibrate(ns.base_T_gripper, ns.cam_T_target).X, atol=1e-12)
+    assert lost <= 3, lost
+
+
+def test_robot_kinematic_error_is_not_mistaken_for_outliers():
+    """Pose-dependent robot error (arm with joint offsets and link-length errors, 1-5 mm): 20
+    clean 8-station sets lose at most 2 of 160 stations."""
+    from conftest import seeded
+
+    rng = seeded(62)
+    lost = 0
+    for _ in range(20):
+        st = simulate.arm_stations(rng, 8)
+        ns = simulate.add_pnp_noise(rng, st, sensor_rot=np.radians(0.05), sensor_trans=2e-4)
+        lost += int((~handeye.calibrate(ns.base_T_gripper, ns.cam_T_target, robust=True).inliers).sum())
+    assert lost <= 2, lost
+
+
+def test_weak_motions_never_make_robust_mode_fail_or_worse():
+    """Small rotations (<= 5 deg): robust mode never raises where the default works and is never
+    more than 20 % worse than it (median over 20 sets)."""
+    from conftest import seeded
+
+    rng = seeded(63)
+    ratio = []
+    for _ in range(20):
+        st = simulate.weak_stations(rng, 10, max_angle_deg=5.0)
+        ns = simulate.add_noise(rng, st, robot_rot=np.radians(0.05), robot_trans=3e-4, sensor_rot=np.radians(0.1),
+                                sensor_trans=(3e-4, 3e-4, 1.5e-3))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            d = handeye.calibrate(ns.base_T_gripper, ns.cam_T_target)
+            r = handeye.calibrate(ns.base_T_gripper, ns.cam_T_target, robust=True)
+        ratio.append(se3.pose_error(r.X, st.X)[1] / se3.pose_error(d.X, st.X)[1])
+    assert np.median(ratio) <= 1.2, ratio
+
+
+@pytest.mark.parametrize("frac", [0.2, 0.3])
+def test_gross_outliers_are_all_flagged_and_the_fit_matches_the_clean_one(frac):
+    """20-30 % gross outliers (flipped targets, wrong robot poses) among 20 stations: every
+    outlier is flagged, no good station lost, X within 1.2x of the outlier-free fit's error."""
+    from conftest import seeded
+
+    rng = seeded(64 + int(10 * frac))
+    for _ in range(6):
+        st = simulate.stations(rng, 20)
+        ns = simulate.add_noise(rng, st, **NOISE)
+        G, C = ns.base_T_gripper.copy(), ns.cam_T_target.copy()
+        bad = rng.choice(20, int(round(frac * 20)), replace=False)
+        C[bad[::2]] = robust.flipped_target_pose(C[bad[::2]])
+        G[bad[1::2]] = G[bad[1::2]] @ simulate.random_transform(rng, (5, 20), (0.01, 0.05))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = handeye.calibrate(G, C, robust=True)
+        good = np.ones(20, bool)
+        good[bad] = False
+        np.testing.assert_array_equal(res.inliers, good)
+        ref = handeye.calibrate(G[good], C[good])
+        np.testing.assert_allclose(res.X, ref.X, atol=1e-9)

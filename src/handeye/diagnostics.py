@@ -300,8 +300,13 @@ def degenerate_error(test: dict) -> DegenerateMotionError:
         "about a perpendicular axis).", "parallel_axes", unobservable_axis=axis)
 
 
-def scale_check(scale: float, std: float | None, *, how: str, dof: int | None = None) -> dict:
+def scale_check(factor: float, factor_std: float | None, *, how: str, dof: int | None = None) -> dict:
     """The sensor-to-robot translation scale with its uncertainty, judged against 1.
+
+    ``factor`` is the factor the sensor translations must be multiplied by to fit the robot's
+    (the ``s`` of :func:`handeye.refine.refine` and
+    :func:`handeye.refine.solve_translation_and_scale`); the reported ``scale`` is its inverse,
+    how much longer the sensor's translations are than the robot's (first-order std).
 
     ``consistent`` is False when ``|s - 1|`` exceeds both :data:`SCALE_TOLERANCE` and ``z``
     standard deviations, ``z`` the two-sided ``1 - SCALE_ALPHA`` quantile of the normal (or of
@@ -311,6 +316,8 @@ def scale_check(scale: float, std: float | None, *, how: str, dof: int | None = 
     from scipy.stats import norm, t as student
 
     z = float(norm.isf(SCALE_ALPHA / 2) if dof is None else student.isf(SCALE_ALPHA / 2, max(int(dof), 1)))
+    scale = 1.0 / factor
+    std = None if factor_std is None else float(factor_std) / factor**2
     dev = scale - 1.0
     sd = float("nan") if std is None else float(std)
     beyond = abs(dev) > SCALE_TOLERANCE and (std is None or not np.isfinite(sd) or abs(dev) > z * sd)

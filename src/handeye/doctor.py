@@ -42,7 +42,7 @@ import numpy as np
 
 from . import se3
 from .core import POOR_FIT_DEG
-from .errors import HandEyeError
+from .errors import DegenerateMotionError, HandEyeError
 from .motions import normalize_setup, station_pairs
 
 VIEW_HALF_ANGLE_DEG = 35.0
@@ -171,14 +171,24 @@ def diagnose(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", method
                 h._cal = cal
             except HandEyeError as e:
                 h.error = str(e).split(";")[0][:120]
+                h._exc = e
             out.append(h)
         good = [h for h in out if h.error is None]
+        if isinstance(getattr(out[0], "_exc", None), DegenerateMotionError):
+            raise out[0]._exc   # degenerate motions (the same in every interpretation): nothing can be judged
         if not good:
             raise HandEyeError("no interpretation of the poses could be solved: " + out[0].error)
         best = min(h.rot_rms_deg for h in good)
         return out, [h for h in good if h.rot_rms_deg <= max(3 * best, best + 0.5)]
 
-    hyps, fitting = solve_all(G, C)
+    try:
+        hyps, fitting = solve_all(G, C)
+    except DegenerateMotionError as e:
+        # the degeneracy (Lemma 2, judged against the noise) is the finding: no convention can fix it
+        h0 = Hypothesis(setup, False, False, angle_mismatch_deg=mismatch, error=str(e)[:120])
+        med = [float(np.median(np.linalg.norm(T[:, :3, 3], axis=1))) for T in (G, C)]
+        return DoctorReport(False, [f"the motions do not determine X: {e}"], h0, [h0], float("nan"), med[0], med[1],
+                            [], already)
 
     # units, with a fitting interpretation's rotation (rotations do not depend on units)
     f0 = fitting[0]

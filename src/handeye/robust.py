@@ -15,7 +15,9 @@ motion it takes part in, so outliers are found per station, not per motion.
    stations (:func:`station_test`, leave-one-out): a station in the fit by its externally
    studentized residual, one outside it by its prediction residual, each with the F
    distribution of the noise level's degrees of freedom, at a level corrected for testing N
-   stations (Sidak).  Refinement and judgement are repeated until the inlier set is stable
+   stations (Sidak).  A station outside the fit that fails is re-admitted if the fit including it
+   passes all its stations and leaves the other stations' likelihood where it was (with few
+   stations, the estimated shape of the noise model moves with every station).  Refinement and judgement are repeated until the inlier set is stable
    (:func:`select`).  Clean data therefore keep all their stations (a good station is rejected
    with probability about :data:`FAMILY_ALPHA` / N), while a gross outlier, judged against a noise
    level it did not inflate, is far beyond the gate.
@@ -40,7 +42,7 @@ MIN_STATIONS = 6
 RANSAC_GATE = 40.0
 #: Family-wise level of the station tests: the probability that a clean data set loses any
 #: station (Sidak-corrected over the N stations tested).
-FAMILY_ALPHA = 0.01
+FAMILY_ALPHA = 0.001
 #: Most refinement/judgement rounds of :func:`select`.
 MAX_ROUNDS = 10
 #: A rejected station within this many degrees (or twice the inliers' largest rotation
@@ -79,6 +81,8 @@ def ransac(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setup: str =
     The sampling runs in a value-based station order (:func:`_sampling_order`), so the result
     does not depend on the order in which stations are listed.
     """
+    from scipy.stats import chi2
+
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float)
     n = len(G)
@@ -206,6 +210,29 @@ def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray,
     return out
 
 
+def _model(G, C, rf, setup, noise):
+    """Jacobians ``(N, 6, p)``, residual covariances ``S`` ``(N, 6, 6)`` and residuals ``(N, 6)`` of
+    every station under the refinement ``rf`` (its noise model, or the given ``noise``)."""
+    from . import refine as _refine
+
+    P = _refine.robot_frame_poses(G, setup)
+    J, Jg, Js, r = _refine._jacobians(P, C, rf.X, rf.Z, rf.scale, setup, rf.scale_std is not None)
+    if rf.kind is not None:
+        S = np.tensordot(rf.theta, _refine._component_matrices(rf.kind, Jg, Js), 1)
+    else:
+        Cg, Cs = noise.covariances(len(P))
+        S = Jg @ Cg @ np.swapaxes(Jg, -1, -2) + Js @ Cs @ np.swapaxes(Js, -1, -2)
+    return J, S, r
+
+
+def _deviance(G, C, rf, mask, setup, noise) -> float:
+    """``sum_i r_i^T S_i^-1 r_i + log det S_i`` over the stations ``mask`` under ``rf``: minus twice
+    their Gaussian log-likelihood (up to a constant)."""
+    _, S, r = _model(G[mask], C[mask], rf, setup, noise.subset(mask) if hasattr(noise, "subset") else noise)
+    sign, logdet = np.linalg.slogdet(S)
+    return float(np.sum(np.einsum("ni,ni->n", r, np.linalg.solve(S, r[:, :, None])[:, :, 0]) + logdet))
+
+
 def station_test(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, rf, inliers: np.ndarray, *,
                  setup: str = "eye_in_hand", noise=None, family_alpha: float = FAMILY_ALPHA) -> dict:
     """Leave-one-out test of every station against the refinement ``rf`` on ``inliers``.
@@ -234,14 +261,7 @@ def station_test(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, rf, inlie
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float)
     n = len(G)
-    P = _refine.robot_frame_poses(G, setup)
-    est_scale = rf.scale_std is not None
-    J, Jg, Js, r = _refine._jacobians(P, C, rf.X, rf.Z, rf.scale, setup, est_scale)
-    if rf.kind is not None:
-        S = np.tensordot(rf.theta, _refine._component_matrices(rf.kind, Jg, Js), 1)
-    else:
-        Cg, Cs = noise.covariances(n)
-        S = Jg @ Cg @ np.swapaxes(Jg, -1, -2) + Js @ Cs @ np.swapaxes(Js, -1, -2)
+    J, S, r = _model(G, C, rf, setup, noise)
     V = J @ rf.covariance_full @ np.swapaxes(J, -1, -2)
     # whiten by S: the test is on the eigenvalues h of S^-1/2 V S^-1/2 (leverages)
     L = np.linalg.cholesky(S + 1e-300 * np.eye(6))
@@ -280,6 +300,8 @@ def select(fit_on, base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setu
 
     Returns ``(fit, inliers, test, ok)``.
     """
+    from scipy.stats import chi2
+
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float)
     n = len(G)
@@ -295,7 +317,29 @@ def select(fit_on, base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setu
                 return None
             fit = fit_on(inl)
             test = station_test(G, C, fit["rf"], inl, setup=setup, noise=noise)
-            new = test["passed"]
+            new = test["passed"].copy()
+            # an excluded station that fails its prediction test is re-admitted if the fit that
+            # includes it passes every one of its stations (the station's own studentized test
+            # included): the shape of a noise model estimated from few stations moves with every
+            # station, so a borderline station is not thrown out by that shape alone, while a gross
+            # outlier either fails or distorts the noise model so that good stations fail
+            failing = np.flatnonzero(~new & ~inl)
+            if len(failing):
+                own = _deviance(G, C, fit["rf"], inl, setup, noise)
+                npar = fit["rf"].covariance_full.shape[0] + (len(fit["rf"].theta) if fit["rf"].theta is not None else 0)
+                gate = float(chi2.isf(1.0 - (1.0 - FAMILY_ALPHA) ** (1.0 / n), npar))
+            for i in failing:
+                with_i = inl.copy()
+                with_i[i] = True
+                try:
+                    rf_i = fit_on(with_i)["rf"]
+                    t_i = station_test(G, C, rf_i, with_i, setup=setup, noise=noise)
+                    # ... and if it leaves the other stations' likelihood where it was (a gross
+                    # outlier can blow the noise model up until it fits everything)
+                    worse = _deviance(G, C, rf_i, inl, setup, noise) - own
+                except (HandEyeError, np.linalg.LinAlgError):
+                    continue
+                new[i] = bool(t_i["passed"][with_i].all()) and worse <= gate
             if (new == inl).all():
                 return fit, inl, test
             key = new.tobytes()

@@ -156,6 +156,20 @@ def planar_stations(
     return Stations(G, C, X, Z, "eye_in_hand")
 
 
+def weak_stations(rng: np.random.Generator, n: int, *, max_angle_deg: float = 5.0, offset_m: float = 0.05) -> Stations:
+    """``n`` noise-free eye-in-hand stations with weak motions: views within ``max_angle_deg`` of
+    one look-at view (rotations about random axes), the camera moved by up to ``offset_m`` - small
+    rotations, so that noise is strongly amplified (Tsai & Lenz 1989's first guideline violated)."""
+    ref = stations(rng, 1)
+    target_T_cam0 = se3.inv(ref.cam_T_target[0])
+    ax = rng.normal(size=(n, 3))
+    ang = np.radians(max_angle_deg) * np.cbrt(rng.uniform(0.0, 1.0, n))
+    dT = se3.make(se3.rot(ax, ang), rng.uniform(-offset_m, offset_m, (n, 3)))
+    C = se3.inv(target_T_cam0 @ dT)
+    G = ref.Z @ se3.inv(C) @ se3.inv(ref.X)
+    return Stations(G, C, ref.X, ref.Z, "eye_in_hand")
+
+
 def add_noise(
     rng: np.random.Generator,
     st: Stations,
