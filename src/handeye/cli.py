@@ -1,9 +1,9 @@
 """The ``handeye`` command: parses arguments, calls the library, formats output.
 
-Exit codes: 0 success, 1 the data or a file is bad (one line on stderr says what and where),
-2 the command line is wrong, 3 a result was computed but is implausible (residuals far beyond the
-noise, the scale check failed, implausible magnitudes): the result file and report are written for
-diagnosis, the exports (TF, URDF, launch, matrices) are withheld unless ``--force``.
+Exit codes (docs/errors.md): 0 success, 1 the data or a file is bad (one line on stderr says
+what and where), 2 the command line is wrong, 70 internal error (a bug), 130 interrupted,
+141 output pipe closed; 3 a result was computed but is implausible (written for
+diagnosis, exports withheld unless ``--force``).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import re
 import sys
 import warnings
 
-from .errors import HandEyeError
+from .errors import HandEyeError, UsageError
 
 # Heavy modules (the solvers, SciPy's rotation stack, the readers) are imported inside the
 # functions that use them, so that ``handeye --help`` and ``--version`` stay quick.
@@ -72,7 +72,7 @@ def _add_estimation(p) -> None:
     g.add_argument("--no-refine", action="store_true", help="the closed form alone: no refinement, no uncertainty")
     g.add_argument("--robust", action="store_true",
                    help="reject outlier stations (RANSAC over stations, then refinement on the inliers)")
-    g.add_argument("--seed", type=int, default=0, help="random seed of the robust mode (default 0)")
+    g.add_argument("--seed", type=_seed, default=0, help="random seed of the robust mode (default 0)")
     g.add_argument("--noise", choices=["auto", "diagonal", "isotropic"], default="auto",
                    help="noise model estimated from the residuals when no noise is given (default auto)")
     g.add_argument("--robot-noise", nargs=2, type=float, metavar=("ROT_DEG", "TRANS_MM"),
@@ -89,7 +89,7 @@ def _estimation(args) -> dict:
     noise = args.noise
     if args.robot_noise or args.sensor_noise:
         if not (args.robot_noise and args.sensor_noise):
-            raise HandEyeError("give both --robot-noise and --sensor-noise (use 0 for a noise-free side)")
+            raise UsageError("give both --robot-noise and --sensor-noise (use 0 for a noise-free side)")
         if len(args.sensor_noise) not in (2, 3):
             raise HandEyeError(f"--sensor-noise takes ROT_DEG LATERAL_MM [DEPTH_MM], got {len(args.sensor_noise)} numbers")
         if min(args.robot_noise + args.sensor_noise) < 0:
@@ -125,6 +125,12 @@ def _add_calibrate(p) -> None:
     v.add_argument("--overlays", metavar="DIR", help="write per-image overlays of detected and reprojected points")
     p.add_argument("--output", "-o", metavar="FILE", help="write the result to FILE (.yaml, .yml or .json)")
     _add_outputs(p)
+    f = p.add_argument_group("frame names of X (written in the result and every export)")
+    f.add_argument("--parent-frame", metavar="NAME", help="X's parent frame, e.g. tool0 (eye-in-hand) or base_link "
+                   "(eye-to-hand); from a bag: the --robot-frames frame")
+    f.add_argument("--child-frame", metavar="NAME", help="X's child frame: the frame the sensor poses are measured "
+                   "in, e.g. camera_optical; from a bag: the --sensor-frames parent")
+    _add_camera_frame(f)
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_run_calibrate)
 
@@ -142,7 +148,8 @@ def _implausible(data: dict) -> list:
 
 def _gate_exports(data: dict, args) -> list:
     """The exports to write: none for an implausible result unless ``--force``."""
-    return list(args.export) if args.force or not _implausible(data) else []
+    exports = list(getattr(args, "export", []) or [])
+    return exports if getattr(args, "force", False) or not _implausible(data) else []
 
 
 def _implausible_exit(data: dict, args) -> int:
@@ -151,15 +158,25 @@ def _implausible_exit(data: dict, args) -> int:
     if not bad:
         return 0
     what = "; ".join(f"{b.get('check')}: {b.get('reason')}" for b in bad)
-    if args.export and not args.force:
+    if getattr(args, "export", None) and not getattr(args, "force", False):
         held = f" The exports ({', '.join(args.export)}) were NOT written; pass --force to write them anyway."
-    elif args.export:
+    elif getattr(args, "export", None):
         held = " --force: the exports were written anyway."
     else:
         held = ""
     print(f"handeye: implausible result (exit status {EXIT_IMPLAUSIBLE}): {what}. The result file and report, if "
           f"asked for, are written for diagnosis.{held}", file=sys.stderr)
     return EXIT_IMPLAUSIBLE
+
+
+def _add_camera_frame(g) -> None:
+    g.add_argument("--camera-frame", metavar="NAME",
+                   help="export X to this camera frame instead of the measured one (e.g. camera_link when the "
+                        "driver publishes camera_link -> camera_optical): X is composed with the fixed transform, "
+                        "so the export publishes tool0 -> camera_link and the TF tree keeps one parent per frame")
+    g.add_argument("--camera-transform", metavar="x,y,z,qx,qy,qz,qw",
+                   help="the fixed camera_frame_T_<measured frame> (metres, quaternion scalar last); default: "
+                        "looked up in the bag's /tf_static")
 
 
 def _add_outputs(p) -> None:
@@ -183,7 +200,7 @@ def _load_inputs(args):
                                        ("--stations", args.stations != "settled"),
                                        ("--max-offset", args.max_offset != 1.0)) if on]
         if stray:
-            raise HandEyeError(f"{', '.join(stray)} apply to time-stamped streams: add --sync (or read a --bag)")
+            raise UsageError(f"{', '.join(stray)} apply to time-stamped streams: add --sync (or read a --bag)")
 
     return load_stations(
         robot=args.robot, sensor=args.sensor, bag=args.bag, robot_frames=args.robot_frames,
@@ -201,7 +218,7 @@ def _run_calibrate(args) -> int:
     if args.images:
         return _run_calibrate_images(args)
     if args.target or args.intrinsics or args.overlays or args.refine_intrinsics:
-        raise HandEyeError("--target, --intrinsics, --refine-intrinsics and --overlays go with --images")
+        raise UsageError("--target, --intrinsics, --refine-intrinsics and --overlays go with --images")
     loaded = _load_inputs(args)
     G, C, inputs, extra = loaded.base_T_gripper, loaded.cam_T_target, loaded.inputs, loaded.extra
     options = _estimation(args)
@@ -209,9 +226,10 @@ def _run_calibrate(args) -> int:
         warnings.simplefilter("ignore")  # warnings are part of the result and printed below
         result = calibrate(G, C, setup=args.setup.replace("-", "_"), method=args.method, pairing=args.pairing,
                            **options)
+    extra = _frame_names(args, extra, args.setup.replace("-", "_"))
     data = result_dict(result, inputs=inputs, extra=extra)
-    written = write_outputs(data, output=args.output, report=args.report, exports=_gate_exports(data, args),
-                             protect=list(inputs.values()))
+    data, tree = _camera_frame(args, data)
+    written = _write_outputs(data, args, tree, protect=list(inputs.values()))
     if not args.quiet:
         if "timesync" in extra:
             ts = extra["timesync"]
@@ -223,22 +241,86 @@ def _run_calibrate(args) -> int:
     return _implausible_exit(data, args)
 
 
+def _frame_names(args, extra: dict, setup: str) -> dict:
+    """``extra`` with X's frame names from --parent-frame / --child-frame (checked as ROS names;
+    a name the bag already gives cannot be changed: that would only rename a frame)."""
+    from .errors import OptionError
+    from .io.frames import check_frame_name
+
+    names = dict(extra.get("frame_names") or {})
+    roles = {"--parent-frame": "gripper" if setup == "eye_in_hand" else "base", "--child-frame": "cam"}
+    for flag, value in (("--parent-frame", args.parent_frame), ("--child-frame", args.child_frame)):
+        if value is None:
+            continue
+        check_frame_name(value, flag)
+        role = roles[flag]
+        if names.get(role, value) != value:
+            raise OptionError(f"{flag} {value}: the bag names this frame {names[role]!r} (from --robot-frames/"
+                              "--sensor-frames); to export to another camera frame use --camera-frame")
+        names[role] = value
+    return {**extra, "frame_names": names} if names else extra
+
+
+def _camera_frame(args, data: dict):
+    """``data`` with the --camera-frame composition recorded, and the bag's TF tree (or None)."""
+    from .io.frames import parse_pose7, read_tf_tree, with_camera_frame
+
+    bag = getattr(args, "bag", None)
+    tf_exports = any(fmt in ("ros2-static", "launch", "urdf", "xacro") for fmt, _ in _export_specs(args))
+    tree = read_tf_tree(bag) if bag and (tf_exports or (args.camera_frame and not args.camera_transform)) else None
+    if args.camera_transform and not args.camera_frame:
+        raise HandEyeError("--camera-transform goes with --camera-frame NAME")
+    if args.camera_frame:
+        optical = data["X"]["child_frame"]
+        if args.camera_transform:
+            T, source = parse_pose7(args.camera_transform, "--camera-transform"), "--camera-transform"
+        elif tree is not None:
+            if optical == "cam":
+                raise HandEyeError("--camera-frame: name the measured camera frame (--child-frame, or the parent "
+                                   "of --sensor-frames) to look it up in the bag's /tf_static")
+            T, source = tree.static_transform(args.camera_frame, optical), f"/tf_static of {bag}"
+        else:
+            raise HandEyeError(f"--camera-frame {args.camera_frame}: give the fixed {args.camera_frame}_T_{optical} "
+                               "with --camera-transform x,y,z,qx,qy,qz,qw (or read it from --bag)")
+        data = with_camera_frame(data, args.camera_frame, T, source=source)
+    return data, tree
+
+
+def _export_specs(args) -> list:
+    from .io.stations import parse_exports
+
+    return parse_exports(getattr(args, "export", []) or [])
+
+
+def _write_outputs(data: dict, args, tree=None, *, protect, source=None) -> list:
+    """write_outputs with the TF check's warnings printed on stderr."""
+    from .io import write_outputs
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        written = write_outputs(data, output=args.output, report=getattr(args, "report", None),
+                                exports=_gate_exports(data, args), protect=protect, source=source, tf_tree=tree)
+    for w in caught:
+        print(f"handeye: warning: {w.message}", file=sys.stderr)
+    return written
+
+
 def _run_calibrate_images(args) -> int:
     from .io import result_dict, write_outputs
     from .io.trajectories import read_stations
 
     if args.sensor or args.bag or args.sync:
-        raise HandEyeError("--images replaces --sensor: do not combine it with --sensor, --bag or --sync")
+        raise UsageError("--images replaces --sensor: do not combine it with --sensor, --bag or --sync")
     if not args.robot:
-        raise HandEyeError("--images needs --robot FILE: one robot pose per image")
+        raise UsageError("--images needs --robot FILE: one robot pose per image")
     if not args.target:
-        raise HandEyeError("--images needs --target SPEC, e.g. --target chessboard:9x6:0.0236")
+        raise UsageError("--images needs --target SPEC, e.g. --target chessboard:9x6:0.0236")
     pose_level = [flag for flag, on in (("--no-refine", args.no_refine), ("--robust", args.robust),
                                         ("--robot-noise", args.robot_noise), ("--sensor-noise", args.sensor_noise),
                                         ("--estimate-scale", args.estimate_scale), ("--loss", args.loss != "linear"),
                                         ("--noise", args.noise != "auto")) if on]
     if pose_level:
-        raise HandEyeError(f"{', '.join(pose_level)} apply to pose inputs, not to --images: images are refined on "
+        raise UsageError(f"{', '.join(pose_level)} apply to pose inputs, not to --images: images are refined on "
                            "their pixels (pixel noise estimated from the fit) and bad images are rejected by the "
                            "image quality checks")
     from .vision.pipeline import calibrate_images
@@ -256,9 +338,9 @@ def _run_calibrate_images(args) -> int:
                                   refine_intrinsics=args.refine_intrinsics, overlays=args.overlays)
     inputs = {"robot": args.robot, "images": args.images,
               "intrinsics": args.intrinsics or "calibrated from the images"}
-    data = result_dict(result, inputs=inputs)
-    written = write_outputs(data, output=args.output, report=args.report, exports=_gate_exports(data, args),
-                             protect=[args.robot])
+    data = result_dict(result, inputs=inputs, extra=_frame_names(args, {}, args.setup.replace("-", "_")))
+    data, tree = _camera_frame(args, data)
+    written = _write_outputs(data, args, tree, protect=[args.robot])
     if not args.quiet:
         print(result.summary())
         if args.overlays:
@@ -295,7 +377,7 @@ def _run_report(args) -> int:
             if not isinstance(section, dict):
                 raise HandEyeError(f"{path}: not a handeye {key} file (expected a mapping)")
             data[key] = section
-    write_outputs(data, report=args.output, protect=[args.result, args.sensitivity, args.plan])
+    write_outputs(data, report=args.output, protect=[args.result, args.sensitivity, args.plan], source=args.result)
     print(f"written: {args.output}")
     return 0
 
@@ -311,8 +393,26 @@ def _run_export(args) -> int:
         print(f"handeye: {args.result} holds an implausible result ({bad}); not exported (exit status "
               f"{EXIT_IMPLAUSIBLE}); pass --force to export it anyway", file=sys.stderr)
         return EXIT_IMPLAUSIBLE
-    write_export(data, args.output, fmt, which=args.which, parent=args.parent_frame, child=args.child_frame,
-                 protect=[args.result])
+    if args.camera_frame and args.which != "X":
+        raise HandEyeError("--camera-frame applies to X (the camera is X's child frame), not to --which Z")
+    args.export = [f"{fmt}:{args.output}"]
+    data, tree = _camera_frame(args, data)
+    for flag, value in (("--parent-frame", args.parent_frame), ("--child-frame", args.child_frame)):
+        if value is not None:
+            from .io.frames import check_frame_name
+
+            check_frame_name(value, flag)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        write_export(data, args.output, fmt, which=args.which, parent=args.parent_frame, child=args.child_frame,
+                     protect=[args.result, args.bag], source=args.result)
+        if tree is not None and fmt in ("ros2-static", "launch", "urdf", "xacro") and args.which == "X":
+            from .io.stations import tf_conflicts
+
+            for m in tf_conflicts(data, tree):
+                print(f"handeye: warning: {m}", file=sys.stderr)
+    for w in caught:
+        print(f"handeye: warning: {w.message}", file=sys.stderr)
     print(f"written: {args.output} ({fmt}, {args.which})")
     return 0
 
@@ -338,7 +438,7 @@ def _run_resolve(args) -> int:
     inputs = dict(old.get("inputs") or {})
     inputs["resolved_from"] = args.result
     if bool(args.add_robot) != bool(args.add_sensor):
-        raise HandEyeError("give both --add-robot and --add-sensor (one pose per added station in each)")
+        raise UsageError("give both --add-robot and --add-sensor (one pose per added station in each)")
     if args.add_robot:
         r = read_poses(args.add_robot, units=args.units, name="base_T_gripper")
         s = read_poses(args.add_sensor, units=args.units, name="cam_T_target")
@@ -353,8 +453,9 @@ def _run_resolve(args) -> int:
                            **options)
     extra = {k: old[k] for k in ("frame_names", "timesync") if k in old}
     data = result_dict(result, inputs=inputs, extra=extra)
-    written = write_outputs(data, output=args.output, report=args.report, exports=_gate_exports(data, args),
-                             protect=[args.result, args.add_robot, args.add_sensor])
+    if "camera_frame" in old:
+        data["camera_frame"] = old["camera_frame"]
+    written = _write_outputs(data, args, protect=[args.result, args.add_robot, args.add_sensor], source=args.result)
     if not args.quiet:
         print(result.summary())
         for p in written:
@@ -386,7 +487,11 @@ def _add_export(e) -> None:
     e.add_argument("--format", "-f", choices=FORMATS, help="default: from the output file name")
     e.add_argument("--which", choices=["X", "Z"], default="X", help="transform to export (default X)")
     e.add_argument("--parent-frame", metavar="NAME", help="parent frame name (default: from the result)")
-    e.add_argument("--child-frame", metavar="NAME", help="child frame name (default: from the result)")
+    e.add_argument("--child-frame", metavar="NAME", help="child frame name (default: from the result); a frame the "
+                   "result names cannot be renamed: use --camera-frame to export to another camera frame")
+    _add_camera_frame(e)
+    e.add_argument("--bag", metavar="BAG", help="the bag whose TF tree the export joins: the --camera-frame "
+                   "transform is read from its /tf_static, and a frame that would get two parents is warned about")
     e.add_argument("--force", action="store_true",
                    help=f"export even an implausible result (one whose calibrate exit status was {EXIT_IMPLAUSIBLE})")
     e.set_defaults(func=_run_export)
@@ -450,37 +555,66 @@ def _run_methods(args) -> int:
 
 # ---- sensitivity and plan (issue 5) ------------------------------------------------------------
 
-def _floats(text, what: str, n=(1, 3)) -> list:
-    """Comma-separated numbers; a wrong count or a non-number is a data error (exit 1)."""
+def _seed(text: str) -> int:
+    """argparse type of ``--seed``: a non-negative integer (numpy's seeds)."""
     try:
-        vals = [float(v) for v in str(text).split(",") if v.strip() != ""]
+        v = int(text)
     except ValueError:
-        raise HandEyeError(f"{what}: {text!r} is not a comma-separated list of numbers") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} is negative; a seed is a non-negative integer")
+    return v
+
+
+def _floats(text, what: str, n=(1, 3)) -> list:
+    """Comma-separated finite numbers; a wrong count, a non-number, NaN or infinity is a data
+    error (exit 1) naming the option and the value."""
+    vals = []
+    for k, v in enumerate(t for t in str(text).split(",") if t.strip() != ""):
+        try:
+            f = float(v)
+        except ValueError:
+            raise HandEyeError(f"{what}: {v.strip()!r} (value {k + 1} of {text!r}) is not a number") from None
+        if f != f or f in (float("inf"), float("-inf")):
+            raise HandEyeError(f"{what}: {v.strip()!r} (value {k + 1} of {text!r}) is not a finite number")
+        vals.append(f)
     if len(vals) not in n:
         raise HandEyeError(f"{what}: expected {' or '.join(str(k) for k in n)} numbers, got {len(vals)} ({text!r})")
     return vals
 
 
 def _pose_arg(text, what: str):
+    """A pose ``x,y,z,qx,qy,qz,qw`` (metres) from the command line, validated like a file's."""
     from . import se3
+    from .errors import PoseError
 
-    x, y, z, qx, qy, qz, qw = _floats(text, what, (7,))
-    import numpy as np
-
-    q = np.array([qx, qy, qz, qw])
-    if abs(np.linalg.norm(q) - 1.0) > 1e-3:
-        raise HandEyeError(f"{what}: quaternion (qx, qy, qz, qw) has norm {np.linalg.norm(q):.6g}, not 1")
-    return se3.make(se3.matrix_from_quat(q / np.linalg.norm(q)), [x, y, z])
+    vals = _floats(text, what, (7,))
+    try:
+        return se3.check_poses(se3.poses_from_quat_rows([vals], what), what)[0]
+    except PoseError as e:
+        raise HandEyeError(f"{what} {text}: {e.defect}") from None
 
 
 def _read_calibration(path, setup=None):
-    """X and Z (4x4, metres) from a result file written by ``handeye calibrate``."""
+    """X and Z (4x4, metres) from a result file written by ``handeye calibrate``, or X alone
+    (Z None) from an easy_handeye / MoveIt calibration YAML."""
+    from pathlib import Path
+
     import numpy as np
 
     from . import se3
     from .errors import InputFileError
     from .io import read_result
+    from .io.easy_handeye import is_easy_handeye, read_easy_handeye
+    from .io.poses import load_structured
 
+    p = Path(path)
+    if p.is_file() and p.suffix.lower() in (".yaml", ".yml") and is_easy_handeye(load_structured(p)):
+        cal = read_easy_handeye(p)
+        if setup is not None and cal.setup != setup.replace("-", "_"):
+            raise InputFileError(path, f"the easy_handeye calibration is for {cal.setup!r} (eye_on_hand: "
+                                       f"{str(cal.setup == 'eye_in_hand').lower()}), not {setup!r}")
+        return cal.X, None
     data = read_result(path)
     if setup is not None and data["setup"] != setup.replace("-", "_"):
         raise InputFileError(path, f"the result is for setup {data['setup']!r}, not {setup!r}")
@@ -541,13 +675,15 @@ def _geometry(args):
     if args.Z:
         Z = _pose_arg(args.Z, "--Z")
     if (X is None or Z is None) and sensor is None:
-        raise HandEyeError("give --sensor (recorded data), or --calibration FILE, or both --X and --Z "
+        raise UsageError("give --sensor (recorded data), or --calibration FILE, or both --X and --Z "
                            "(the assumed hand-eye transform and target placement)")
     if X is None or Z is None:
-        from .core import calibrate
+        from .core import calibrate, target_pose
 
         if len(sensor) != len(robot):
             raise HandEyeError(f"{args.robot} has {len(robot)} poses but {args.sensor} has {len(sensor)}")
+        if X is not None:       # X given (e.g. an easy_handeye file): Z is the target placement it implies
+            return robot, sensor, X, target_pose(robot, sensor, X, args.setup.replace("-", "_"))[0]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             cal = calibrate(robot, sensor, setup=args.setup.replace("-", "_"), method=args.method, pairing=args.pairing)
@@ -556,16 +692,20 @@ def _geometry(args):
     return robot, sensor, X, Z
 
 
-def _write_data(path, data: dict, protect=()) -> None:
+def _write_data(path, data: dict, protect=(), *, outputs=None) -> None:
+    """A YAML/JSON report: written at once, or queued in ``outputs`` (:class:`handeye.io.atomic.Outputs`)."""
     from pathlib import Path
 
     from .errors import InputFileError
-    from .io import atomic_write
+    from .io.atomic import Outputs
     from .io.results import dump
 
     if Path(path).suffix.lower() not in (".yaml", ".yml", ".json"):
         raise InputFileError(path, "unknown report file type; use .yaml, .yml or .json")
-    atomic_write(path, dump(data, path), protect=protect)
+    out = outputs if outputs is not None else Outputs(protect=protect)
+    out.add(path, dump(data, path))
+    if outputs is None:
+        out.commit()
 
 
 def _add_sensitivity(p) -> None:
@@ -576,7 +716,7 @@ def _add_sensitivity(p) -> None:
                     "number of stations, motion angle, angle between axes, and camera-target distance.")
     _add_geometry_args(p, "robot poses base_T_gripper (recorded or planned)")
     p.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0); the same seed gives the same result")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed (default 0); the same seed gives the same result")
     p.add_argument("--no-influence", action="store_true", help="skip the leave-one-out influence")
     p.add_argument("--sweep", action="append", default=[], metavar="KIND=V1,V2,...",
                    help="sweep: noise=SCALES, stations=COUNTS, angle=DEGREES, axes=DEGREES, distance=METRES "
@@ -594,7 +734,12 @@ def _run_sensitivity(args) -> int:
 
     from .sensitivity import SWEEPS, sensitivity, sweep
 
+    from .io.atomic import Outputs
+
     noise = _noise(args)
+    outputs = Outputs(protect=(args.robot, args.sensor, args.calibration))
+    if args.output:
+        outputs.check(args.output)
     sweeps = []
     for spec in args.sweep:
         kind, _, vals = spec.partition("=")
@@ -620,11 +765,12 @@ def _run_sensitivity(args) -> int:
         if args.plot:
             path = Path(args.plot)
             out = path.with_name(f"{path.stem}_{kind}{path.suffix}")
-            sw.plot(out)
+            outputs.add(out, sw.plot_bytes(path.suffix.lower().lstrip(".")))
             texts.append(f"plot written to {out}")
     if args.output:
-        _write_data(args.output, data, protect=(args.robot, args.sensor, args.calibration))
+        _write_data(args.output, data, outputs=outputs)
         texts.append(f"report written to {args.output}")
+    outputs.commit()                 # the plots and the report together, or nothing
     if not args.quiet:
         print("\n".join(texts))
     return 0
@@ -638,7 +784,7 @@ def _add_candidate_args(p) -> None:
     p.add_argument("--cone", type=float, default=45.0, metavar="DEG", help="target visibility cone half-angle (default 45)")
     p.add_argument("--distance", default="0.3,0.7", metavar="MIN,MAX", help="camera-target distance range, m (default 0.3,0.7)")
     p.add_argument("--roll", type=float, default=180.0, metavar="DEG", help="camera roll range +-DEG (default 180)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the candidate generator (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the candidate generator (default 0)")
     p.add_argument("--criterion", default="A", choices=["A", "D"],
                    help="A: expected squared error of X (default); D: log det of its covariance")
     p.add_argument("--refine", type=int, default=2, metavar="PASSES",
@@ -654,11 +800,11 @@ def _candidates(args, X, Z, setup):
 
     bounds = check_bounds(_floats(args.bounds, "--bounds", (6,))) if args.bounds else None
     if (args.candidates is None) == (args.generate is None):
-        raise HandEyeError("give exactly one of --candidates FILE or --generate N")
+        raise UsageError("give exactly one of --candidates FILE or --generate N")
     if args.candidates:
         return read_poses(args.candidates, units=args.units, name="candidates").poses, bounds
     if bounds is None:
-        raise HandEyeError("--generate needs --bounds xmin,xmax,ymin,ymax,zmin,zmax (metres, base frame)")
+        raise UsageError("--generate needs --bounds xmin,xmax,ymin,ymax,zmin,zmax (metres, base frame)")
     cand = generate_candidates(args.generate, X=X, Z=Z, bounds=bounds, setup=setup, cone_deg=args.cone,
                                distance=_floats(args.distance, "--distance", (2,)), roll_deg=args.roll,
                                seed=args.seed)
@@ -706,7 +852,13 @@ def _run_plan_evaluate(args) -> int:
 
 
 def _run_plan_choose(args, recorded=None) -> int:
-    from .plan import choose_poses, next_best_pose, write_robot_poses
+    from .io.atomic import Outputs
+    from .plan import choose_poses, next_best_pose, robot_poses_csv
+
+    outputs = Outputs(protect=(args.robot, args.sensor, args.calibration, args.candidates))
+    for path in (args.output, args.report):
+        if path:
+            outputs.check(path)         # a bad output path fails before the search, not after
 
     noise = _noise(args)
     setup = args.setup.replace("-", "_")
@@ -717,7 +869,7 @@ def _run_plan_choose(args, recorded=None) -> int:
         X = _pose_arg(args.X, "--X") if args.X else X
         Z = _pose_arg(args.Z, "--Z") if args.Z else Z
         if X is None or Z is None:
-            raise HandEyeError("give --calibration FILE or both --X and --Z (assumed hand-eye transform and target placement)")
+            raise UsageError("give --calibration FILE or both --X and --Z (assumed hand-eye transform and target placement)")
     else:
         recorded, X, Z = recorded
     cand, bounds = _candidates(args, X, Z, setup)
@@ -727,10 +879,10 @@ def _run_plan_choose(args, recorded=None) -> int:
     else:
         ch = next_best_pose(recorded, cand, X=X, Z=Z, noise=noise, setup=setup, bounds=bounds,
                             criterion=args.criterion, method=args.method, pairing=args.pairing)
-    protect = (args.robot, args.sensor, args.calibration, args.candidates)
-    write_robot_poses(args.output, ch.base_T_gripper, protect=protect)
+    outputs.add(args.output, robot_poses_csv(ch.base_T_gripper))
     if args.report:
-        _write_data(args.report, ch.to_dict(), protect=protect)
+        _write_data(args.report, ch.to_dict(), outputs=outputs)
+    outputs.commit()                 # the poses and the plan report together, or nothing
     print(ch.summary())
     print(f"chosen poses written to {args.output}")
     return 0
@@ -772,6 +924,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(prog="handeye", description="Robot hand-eye calibration.")
     parser.add_argument("--version", action="version", version=f"handeye {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="print the traceback of an internal error (may be given anywhere on the line)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (help_line, build) in COMMANDS.items():
         p = sub.add_parser(name, help=help_line, description=help_line[0].upper() + help_line[1:] + ".")
@@ -853,17 +1007,71 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def main(argv=None) -> int:
-    """Entry point of the ``handeye`` command; returns the exit code."""
-    args = parse_args(argv)
+#: Exit codes (docs/errors.md).
+EXIT_OK, EXIT_DATA, EXIT_USAGE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_PIPE = 0, 1, 2, 70, 130, 141
+
+
+def _silence_stdout() -> None:
+    """After a closed pipe: point stdout at /dev/null so that the interpreter's final flush
+    does not raise a second BrokenPipeError."""
+    import os
+
     try:
-        return args.func(args)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``handeye`` command; returns the exit code.
+
+    0 success; 1 bad data, a bad file or an impossible request (:class:`HandEyeError`, one line on
+    stderr); 2 a wrong command line (argparse); 70 an internal error (a bug: one line asking for
+    a report, the traceback with ``--debug``); 130 interrupted (Ctrl-C); 141 the output pipe was
+    closed (``| head``: nothing more is printed).  See docs/errors.md.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    cut = argv.index("--") if "--" in argv else len(argv)
+    debug = "--debug" in argv[:cut]
+    if debug:
+        argv = [a for k, a in enumerate(argv) if not (a == "--debug" and k < cut)]
+    try:
+        args = parse_args(argv)
+        code = args.func(args)
+        sys.stdout.flush()              # a closed pipe shows here, not at interpreter exit
+        return code
+    except UsageError as e:             # conflicting or incomplete options, like argparse's own errors
+        print(f"handeye: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
     except HandEyeError as e:
         print(f"handeye: error: {e}", file=sys.stderr)
-        return 1
+        return EXIT_DATA
+    except KeyboardInterrupt:
+        print("handeye: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_PIPE
+    except MemoryError:
+        print("handeye: error: out of memory (the input is too large for this machine)", file=sys.stderr)
+        return EXIT_DATA
     except OSError as e:
-        print(f"handeye: error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
-        return 1
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"handeye: error: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_DATA
+    except SystemExit:
+        raise
+    except Exception as e:  # noqa: BLE001 - the last line of defence
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        msg = " ".join(str(e).split())[:300]
+        print(f"handeye: internal error ({type(e).__name__}: {msg}). This is a bug in handeye: please report it "
+              "with the command line and, if you can, the input files"
+              + ("." if debug else "; run again with --debug for the traceback."), file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover
