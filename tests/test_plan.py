@@ -19,8 +19,9 @@ BOX = [[-0.5, 1.5], [-1.0, 1.0], [-1.0, 1.0]]
 
 
 def about(axis, degrees):
-    """Robot poses turning the gripper about one of its own axes."""
-    G0 = se3.make(np.eye(3), [0.5, 0.0, 0.4])
+    """Robot poses turning the gripper about one of its own axes, the gripper pointing down at the
+    target on the table (the camera sees the target's front: its z axis points down, into the board)."""
+    G0 = se3.make(se3.rot([1.0, 0.0, 0.0], np.pi), [0.5, 0.0, 0.4])
     R = se3.rot(np.broadcast_to(np.asarray(axis, float), (len(degrees), 3)), np.radians(degrees))
     return G0 @ se3.make(R, np.zeros(3))
 
@@ -188,11 +189,11 @@ def test_cli_plan_choose_evaluate_next(files, capsys):
     Xs, Zs = _pose_text(X), _pose_text(Z)
     out = tmp / "chosen.csv"
     rc = cli.main(["plan", "choose", "-k", "6", "--setup", "eye-in-hand", "--X", Xs, "--Z", Zs,
-                   "--generate", "80", "--refine", "0", "--bounds", "0.0,1.2,-0.6,0.6,-0.8,0.0", "-o", str(out),
+                   "--generate", "80", "--refine", "0", "--bounds", "0.0,1.2,-0.6,0.6,0.0,0.8", "-o", str(out),
                    "--report", str(tmp / "plan.json")])
     assert rc == 0
     chosen = read_poses(out).poses
-    assert len(chosen) == 6 and in_bounds(chosen, [[0, 1.2], [-0.6, 0.6], [-0.8, 0.0]]).all()
+    assert len(chosen) == 6 and in_bounds(chosen, [[0, 1.2], [-0.6, 0.6], [0.0, 0.8]]).all()
     rc = cli.main(["plan", "evaluate", "--robot", str(out), "--setup", "eye-in-hand", "--X", Xs, "--Z", Zs])
     assert rc == 0 and "predicted X error" in capsys.readouterr().out
     rc = cli.main(["plan", "next", "--robot", str(robot), "--sensor", str(sensor), "--setup", "eye-in-hand",
@@ -200,24 +201,25 @@ def test_cli_plan_choose_evaluate_next(files, capsys):
     assert rc == 0 and len(read_poses(tmp / "next.csv").poses) == 1
 
 
-@pytest.mark.parametrize("argv, message", [
+@pytest.mark.parametrize("argv, message, code", [
     (["sensitivity", "--robot", "{robot}", "--sensor", "{sensor}", "--setup", "eye-in-hand", "--robot-rot", "-1"],
-     "sigmas must be >= 0"),
+     "sigmas must be >= 0", 1),
     (["sensitivity", "--robot", "{robot}", "--sensor", "{sensor}", "--setup", "eye-in-hand", "--sensor-trans", "1,2"],
-     "expected 1 or 3 numbers"),
-    (["sensitivity", "--robot", "{robot}", "--setup", "eye-in-hand"], "give --sensor"),
+     "expected 1 or 3 numbers", 1),
+    (["sensitivity", "--robot", "{robot}", "--setup", "eye-in-hand"], "give --sensor", 2),
     (["plan", "choose", "-k", "3", "--setup", "eye-in-hand", "--X", "0,0,0,0,0,0,1", "--Z", "0,0,0,0,0,0,1",
-      "--generate", "10", "-o", "{tmp}/c.csv"], "--generate needs --bounds"),
+      "--generate", "10", "-o", "{tmp}/c.csv"], "--generate needs --bounds", 2),
     (["plan", "choose", "-k", "3", "--setup", "eye-in-hand", "--X", "0,0,0,0,0,0,2", "--Z", "0,0,0,0,0,0,1",
-      "--candidates", "{robot}", "-o", "{tmp}/c.csv"], "quaternion"),
+      "--candidates", "{robot}", "-o", "{tmp}/c.csv"], "quaternion", 1),
     (["plan", "next", "--robot", "{robot}", "--sensor", "{sensor}", "--setup", "eye-in-hand",
-      "--candidates", "{robot}", "-o", "{robot}"], "refusing to overwrite an input file"),
+      "--candidates", "{robot}", "-o", "{robot}"], "refusing to overwrite an input file", 1),
 ])
-def test_cli_bad_input_exits_1_with_one_line(files, capsys, argv, message):
+def test_cli_bad_input_exits_1_with_one_line(files, capsys, argv, message, code):
+    """Bad data exit 1; conflicting or incomplete options are usage errors, exit 2."""
     tmp, robot, sensor = files
     argv = [a.format(robot=robot, sensor=sensor, tmp=tmp) for a in argv]
     before = robot.read_text()
-    assert cli.main(argv) == 1
+    assert cli.main(argv) == code
     err = capsys.readouterr().err
     assert err.startswith("handeye: error: ") and err.count("\n") == 1 and message in err
     assert robot.read_text() == before

@@ -10,9 +10,17 @@ motion it takes part in, so outliers are found per station, not per motion.
    normalized by the best medians over hypotheses; least median of the summed squares wins
    (no threshold to tune, up to 50% outliers).
 3. Inliers of the winner (a loose chi-square gate on its robust scales) seed the
-   maximum-likelihood refinement (:func:`handeye.refine.refine`); every station is then judged
-   by its Mahalanobis residual under the refined noise model, and refinement and judgement are
-   repeated until the inlier set is stable.
+   maximum-likelihood refinement (:func:`handeye.refine.refine`).
+4. Every station is then judged statistically against a fit and a noise level from the *other*
+   stations (:func:`station_test`, leave-one-out): a station in the fit by its externally
+   studentized residual, one outside it by its prediction residual, each with the F
+   distribution of the noise level's degrees of freedom, at a level corrected for testing N
+   stations (Sidak).  A station outside the fit that fails is re-admitted if the fit including it
+   passes all its stations and leaves the other stations' likelihood where it was (with few
+   stations, the estimated shape of the noise model moves with every station).  Refinement and judgement are repeated until the inlier set is stable
+   (:func:`select`).  Clean data therefore keep all their stations (a good station is rejected
+   with probability about :data:`FAMILY_ALPHA` / N), while a gross outlier, judged against a noise
+   level it did not inflate, is far beyond the gate.
 
 Each rejected station gets a reason (:func:`explain`).
 """
@@ -22,8 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import se3, solvers
-from .errors import HandEyeError
-from .motions import canonical_order
+from .errors import DegenerateMotionError, HandEyeError
 from .solvers._rotation import nearest_rotation
 
 #: Minimal set: 3 stations give 3 motions about (in general) non-parallel axes.
@@ -33,15 +40,25 @@ MIN_STATIONS = 6
 #: Gate on the robust-scale-normalized squared residual of the RANSAC winner (6 dof, loose:
 #: the refined Mahalanobis test decides).
 RANSAC_GATE = 40.0
-#: Mahalanobis gate (squared, 6 dof) under the refined noise model: chi2_6(0.9999), so that a
-#: good station is rejected about once in 10^4 (gross errors lie far beyond it).
-MAHALANOBIS_GATE = 27.856
+#: Family-wise level of the station tests: the probability that a clean data set loses any
+#: station (Sidak-corrected over the N stations tested).
+FAMILY_ALPHA = 0.001
+#: Most refinement/judgement rounds of :func:`select`.
+MAX_ROUNDS = 10
 #: A rejected station within this many degrees (or twice the inliers' largest rotation
 #: residual) of the predicted pose's planar-ambiguity twin is called a flipped target.  The twin
 #: moves with the line of sight, so noise on the translation moves it further than the pose.
 FLIP_TOL_DEG = 1.0
 #: Median of the norm of a 3-vector of unit normals (chi with 3 dof).
 CHI3_MEDIAN = 1.5382
+
+
+def _sampling_order(G: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """A station order that depends only on the pose values (lexicographic), so that the random
+    minimal sets, and the seed they give, do not depend on how the stations were listed.  Only the
+    RANSAC seed uses it: the inliers are then decided by the statistical gate, which is order-free."""
+    keys = np.concatenate([G[:, :3, :].reshape(len(G), -1), C[:, :3, :].reshape(len(C), -1)], axis=1)
+    return np.lexsort(keys.T[::-1])
 
 
 def _hypotheses(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -61,15 +78,17 @@ def ransac(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setup: str =
            n_hypotheses: int = 200, seed: int = 0, method: str = "zhuang_roth") -> dict:
     """LMedS/RANSAC over stations; returns the winning X, Z, initial inlier mask and scales.
 
-    The sampling runs in the canonical station order (:func:`handeye.motions.canonical_order`),
-    so the result does not depend on the order in which stations are listed.
+    The sampling runs in a value-based station order (:func:`_sampling_order`), so the result
+    does not depend on the order in which stations are listed.
     """
+    from scipy.stats import chi2
+
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float)
     n = len(G)
     if n < MIN_STATIONS:
         raise HandEyeError(f"robust mode needs at least {MIN_STATIONS} stations to tell outliers from inliers; got {n}")
-    order = canonical_order(G, C)
+    order = _sampling_order(G, C)
     P = G if setup == "eye_in_hand" else se3.inv(G)
     tri = order[_hypotheses(n, n_hypotheses, np.random.default_rng(seed))]          # (K, 3)
     i, j = tri[:, [0, 0, 1]], tri[:, [1, 2, 2]]
@@ -135,7 +154,7 @@ def flipped_target_pose(cam_T_target: np.ndarray) -> np.ndarray:
 
 def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray, Z: np.ndarray,
             rejected: np.ndarray, inliers: np.ndarray, *, setup: str = "eye_in_hand",
-            mahalanobis: np.ndarray | None = None, scale: float = 1.0) -> list[dict]:
+            test: dict | None = None, scale: float = 1.0) -> list[dict]:
     """A reason for every rejected station.
 
     * ``flipped_target``: the measured target pose is far from the predicted one
@@ -144,6 +163,8 @@ def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray,
     * ``mispaired``: the sensor pose fits another station's robot pose: timestamps or pairing off.
     * ``inconsistent``: neither; the robot pose or the target pose is wrong (they cannot be told
       apart from the pair alone), with the rotation and translation residuals.
+
+    ``test`` (:func:`station_test`) adds each station's statistic and p-value to its reason.
     """
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float).copy()
@@ -160,8 +181,9 @@ def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray,
     out = []
     for i in np.flatnonzero(rejected):
         what = f"rotation residual {r_rot[i]:.3g} deg, translation residual {r_tr[i]:.3g} mm"
-        if mahalanobis is not None:
-            what += f", Mahalanobis distance {mahalanobis[i]:.3g} (gate {np.sqrt(MAHALANOBIS_GATE):.3g})"
+        if test is not None:
+            what += (f", leave-one-out statistic {test['statistic'][i]:.3g} on {int(test['dof'][i])} dof, "
+                     f"p = {test['p_value'][i]:.2g} below the gate {test['alpha']:.2g}")
         if r_flip[i] < min(max(2.0 * tol_rot, FLIP_TOL_DEG), 0.2 * r_rot[i]) and r_tr[i] < max(tol_tr, 0.05 * 1000 * np.linalg.norm(Cpred[i, :3, 3])):
             out.append({"station": int(i), "kind": "flipped_target",
                         "reason": f"flipped planar-target pose (PnP ambiguity): the measured target pose is "
@@ -186,3 +208,161 @@ def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray,
                     "reason": f"robot and sensor poses disagree in {kind} with every other station: a wrong "
                               f"robot pose or a bad target detection ({what})"})
     return out
+
+
+def _model(G, C, rf, setup, noise):
+    """Jacobians ``(N, 6, p)``, residual covariances ``S`` ``(N, 6, 6)`` and residuals ``(N, 6)`` of
+    every station under the refinement ``rf`` (its noise model, or the given ``noise``)."""
+    from . import refine as _refine
+
+    P = _refine.robot_frame_poses(G, setup)
+    J, Jg, Js, r = _refine._jacobians(P, C, rf.X, rf.Z, rf.scale, setup, rf.scale_std is not None)
+    if rf.kind is not None:
+        S = np.tensordot(rf.theta, _refine._component_matrices(rf.kind, Jg, Js), 1)
+    else:
+        Cg, Cs = noise.covariances(len(P))
+        S = Jg @ Cg @ np.swapaxes(Jg, -1, -2) + Js @ Cs @ np.swapaxes(Js, -1, -2)
+    return J, S, r
+
+
+def _deviance(G, C, rf, mask, setup, noise) -> float:
+    """``sum_i r_i^T S_i^-1 r_i + log det S_i`` over the stations ``mask`` under ``rf``: minus twice
+    their Gaussian log-likelihood (up to a constant)."""
+    _, S, r = _model(G[mask], C[mask], rf, setup, noise.subset(mask) if hasattr(noise, "subset") else noise)
+    sign, logdet = np.linalg.slogdet(S)
+    return float(np.sum(np.einsum("ni,ni->n", r, np.linalg.solve(S, r[:, :, None])[:, :, 0]) + logdet))
+
+
+def station_test(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, rf, inliers: np.ndarray, *,
+                 setup: str = "eye_in_hand", noise=None, family_alpha: float = FAMILY_ALPHA) -> dict:
+    """Leave-one-out test of every station against the refinement ``rf`` on ``inliers``.
+
+    With residual ``r_i``, its noise covariance ``S_i`` and ``V_i = J_i H^-1 J_i^T`` (the fit's
+    uncertainty at station i, ``H`` the Gauss-Newton information), the Gauss-Markov deletion
+    identities (e.g. Cook & Weisberg 1982, "Residuals and influence in regression", ch. 2;
+    Koch 1999, "Parameter estimation and hypothesis testing in linear models", sec. 4.4) give,
+    without refitting:
+
+    * a station in the fit: its residual from the fit *without* it has the statistic
+      ``D_i = r_i^T (S_i - V_i)^-1 r_i`` (the studentized residual), and the chi-square of the
+      others is ``chi2 - D_i``, so with the level re-estimated from them
+      ``t_i = D_i (dof - k) / (dof - D_i)``, ``t_i / k ~ F(k, dof - k)``;
+    * a station outside the fit: ``D_i = r_i^T (S_i + V_i)^-1 r_i``, ``D_i / k ~ F(k, dof)``;
+    * a given noise level: ``D_i ~ chi2(k)``.
+
+    ``k`` is 6 less the directions the fit determines entirely (leverage 1).  The linearization
+    and the estimated shape of the noise model make these approximate.  A station is ``passed``
+    if its p-value is at least ``1 - (1 - family_alpha)^(1/N)`` (Sidak over N stations).
+    """
+    from scipy.stats import chi2, f as fdist
+
+    from . import refine as _refine
+
+    G = np.asarray(base_T_gripper, float)
+    C = np.asarray(cam_T_target, float)
+    n = len(G)
+    J, S, r = _model(G, C, rf, setup, noise)
+    V = J @ rf.covariance_full @ np.swapaxes(J, -1, -2)
+    # whiten by S: the test is on the eigenvalues h of S^-1/2 V S^-1/2 (leverages)
+    L = np.linalg.cholesky(S + 1e-300 * np.eye(6))
+    Li = np.linalg.inv(L)
+    Vw = Li @ V @ np.swapaxes(Li, -1, -2)
+    rw = (Li @ r[:, :, None])[:, :, 0]
+    h, U = np.linalg.eigh(0.5 * (Vw + np.swapaxes(Vw, -1, -2)))
+    u = np.einsum("nki,nk->ni", U, rw) ** 2                       # squared components along U
+    inl = np.asarray(inliers, bool)
+    live = np.where(inl[:, None], h < 1.0 - 1e-6, True)
+    denom = np.where(inl[:, None], 1.0 - h, 1.0 + h)
+    D = np.sum(np.where(live, u / np.where(live, denom, 1.0), 0.0), axis=1)
+    k = live.sum(1)
+    dof = int(rf.noise.get("dof", 6 * inl.sum() - rf.covariance_full.shape[0])) if rf.noise_estimated else None
+    if dof is None:
+        p = chi2.sf(D, k)
+        stat = D
+    else:
+        rest = dof - D
+        d2 = np.maximum(dof - k, 1)
+        t_in = np.where(rest > 0, D * d2 / np.where(rest > 0, rest, 1.0), np.inf)
+        stat = np.where(inl, t_in, D)
+        p = np.where(inl, fdist.sf(t_in / k, k, d2), fdist.sf(D / k, k, max(dof, 1)))
+    alpha = 1.0 - (1.0 - family_alpha) ** (1.0 / n)
+    return {"statistic": stat, "dof": k, "p_value": p, "alpha": alpha, "passed": p >= alpha}
+
+
+def select(fit_on, base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setup: str = "eye_in_hand",
+           noise=None, seed: int = 0):
+    """Inlier stations by refinement and :func:`station_test` until the set is stable.
+
+    ``fit_on(mask)`` fits the stations ``mask`` and returns a dict with the refinement ``"rf"``.
+    Seeded by :func:`ransac`; if that seed cannot be fitted (weak motions make minimal sets
+    meaningless), the rounds start from all stations, and if no inlier set can be fitted the
+    full fit is kept with ``ok=False``: robust mode never fails where the plain fit works.
+
+    Returns ``(fit, inliers, test, ok)``.
+    """
+    from scipy.stats import chi2
+
+    G = np.asarray(base_T_gripper, float)
+    C = np.asarray(cam_T_target, float)
+    n = len(G)
+    if n < MIN_STATIONS:
+        raise HandEyeError(f"robust mode needs at least {MIN_STATIONS} stations to tell outliers from inliers; got {n}")
+    everything = np.ones(n, bool)
+
+    def rounds(inl):
+        seen = []
+        fit = None
+        for _ in range(MAX_ROUNDS):
+            if inl.sum() < MIN_STATIONS - 1:
+                return None
+            fit = fit_on(inl)
+            test = station_test(G, C, fit["rf"], inl, setup=setup, noise=noise)
+            new = test["passed"].copy()
+            # an excluded station that fails its prediction test is re-admitted if the fit that
+            # includes it passes every one of its stations (the station's own studentized test
+            # included): the shape of a noise model estimated from few stations moves with every
+            # station, so a borderline station is not thrown out by that shape alone, while a gross
+            # outlier either fails or distorts the noise model so that good stations fail
+            failing = np.flatnonzero(~new & ~inl)
+            if len(failing):
+                own = _deviance(G, C, fit["rf"], inl, setup, noise)
+                npar = fit["rf"].covariance_full.shape[0] + (len(fit["rf"].theta) if fit["rf"].theta is not None else 0)
+                gate = float(chi2.isf(1.0 - (1.0 - FAMILY_ALPHA) ** (1.0 / n), npar))
+            for i in failing:
+                with_i = inl.copy()
+                with_i[i] = True
+                try:
+                    rf_i = fit_on(with_i)["rf"]
+                    t_i = station_test(G, C, rf_i, with_i, setup=setup, noise=noise)
+                    # ... and if it leaves the other stations' likelihood where it was (a gross
+                    # outlier can blow the noise model up until it fits everything)
+                    worse = _deviance(G, C, rf_i, inl, setup, noise) - own
+                except (HandEyeError, np.linalg.LinAlgError):
+                    continue
+                new[i] = bool(t_i["passed"][with_i].all()) and worse <= gate
+            if (new == inl).all():
+                return fit, inl, test
+            key = new.tobytes()
+            if key in seen:                      # a cycle: keep the larger set of the cycle
+                inl = inl | new
+                fit = fit_on(inl)
+                return fit, inl, station_test(G, C, fit["rf"], inl, setup=setup, noise=noise)
+            seen.append(key)
+            inl = new
+        return fit, inl, station_test(G, C, fit["rf"], inl, setup=setup, noise=noise)
+
+    starts = []
+    try:
+        starts.append(ransac(G, C, setup=setup, seed=seed)["inliers"])
+    except (HandEyeError, np.linalg.LinAlgError):
+        pass
+    starts.append(everything)
+    for start in starts:
+        try:
+            out = rounds(start.copy())
+        except (DegenerateMotionError, HandEyeError, np.linalg.LinAlgError):
+            out = None
+        if out is not None:
+            return (*out, True)
+    fit = fit_on(everything)
+    return fit, everything, station_test(G, C, fit["rf"], everything, setup=setup, noise=noise), False

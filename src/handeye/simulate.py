@@ -1,10 +1,17 @@
 """Synthetic stations with known ground truth, for tests, benchmarks, examples and planning.
 
 Stations are "look-at" poses: the camera sits at 0.3-0.7 m from a planar target, inside a cone
-about the target's normal, looking at the target's centre with a random roll - what a person
-teaching a robot would record.  Robot noise is applied in the gripper frame (right of
-``base_T_gripper``), sensor noise in the camera frame (left of ``cam_T_target``), where PnP's
-errors live (depth along the camera z-axis).
+about the target's normal on the side of its printed face, looking at the target's centre with a
+random roll - what a person teaching a robot would record.
+
+Target frame (OpenCV's, the one convention of handeye; ``docs/conventions.md``): the target's
+points lie in its ``z = 0`` plane and its z axis points *into* the board, away from a camera that
+sees its front.  A camera that sees the front therefore sits on the target's ``-z`` side, and a
+visible target has ``cam_T_target[2, 3] > 0`` (in front of the camera) and
+``cam_T_target[2, 2] > 0`` (its z axis points away from the camera): :func:`sees_front`.
+
+Robot noise is applied in the gripper frame (right of ``base_T_gripper``), sensor noise in the
+camera frame (left of ``cam_T_target``), where PnP's errors live (depth along the camera z-axis).
 """
 
 from __future__ import annotations
@@ -42,6 +49,34 @@ def look_at(cam_pos: np.ndarray, target_point: np.ndarray, roll: np.ndarray) -> 
     return se3.make(R, cam_pos)
 
 
+def front_positions(rng: np.random.Generator, n: int, *, cone_deg: float = 45.0, distance=(0.3, 0.7)) -> np.ndarray:
+    """``n`` camera positions ``(n, 3)`` in the target frame in front of the board: directions
+    uniform in solid angle inside a cone of ``cone_deg`` about the target's ``-z`` axis (the
+    side of its printed face; the z axis points into the board) and distances uniform in
+    ``distance`` (m)."""
+    c = rng.uniform(np.cos(np.radians(cone_deg)), 1.0, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    s = np.sqrt(1 - c**2)
+    return np.stack([s * np.cos(phi), s * np.sin(phi), -c], -1) * rng.uniform(distance[0], distance[1], n)[:, None]
+
+
+def sees_front(cam_T_target: np.ndarray, *, max_angle_deg: float = 90.0) -> np.ndarray:
+    """Which cameras ``(...,)`` see the front of a planar target at ``cam_T_target`` ``(..., 4, 4)``.
+
+    True when the target origin is in front of the camera (``cam_T_target[2, 3] > 0``) and the
+    camera lies on the printed side of the board (the target's ``-z`` side, OpenCV's convention)
+    with the board normal within ``max_angle_deg`` of the line of sight.  The camera centre in
+    the target frame is ``-R^T t``; it is on the front side when ``z_target . t > 0`` (the board's
+    z axis, in camera coordinates, points away from the camera).  For a camera that looks at the
+    origin this is ``cam_T_target[2, 2] > 0``.
+    """
+    T = np.asarray(cam_T_target, dtype=float)
+    t = T[..., :3, 3]
+    n = T[..., :3, 2]
+    cos = np.einsum("...i,...i->...", n, t) / np.maximum(np.linalg.norm(t, axis=-1), 1e-300)
+    return (t[..., 2] > 0) & (cos > np.cos(np.radians(max_angle_deg)))
+
+
 def random_transform(rng: np.random.Generator, angle_deg=(10.0, 50.0), translation_m=(0.05, 0.5)) -> np.ndarray:
     """A transform with rotation angle uniform in ``angle_deg`` about a random axis and each
     translation component uniform in ``+-translation_m`` (magnitude range)."""
@@ -63,6 +98,9 @@ def stations(
 ) -> Stations:
     """``n`` noise-free look-at stations for a setup, with X and Z random unless given.
 
+    The camera sees the front of the target (:func:`front_positions`, :func:`sees_front`):
+    every ``cam_T_target`` has ``[2, 3] > 0`` and ``[2, 2] > 0``.
+
     Eye-in-hand: the target is fixed (``Z = base_T_target``) and the camera on the gripper moves
     around it.  Eye-to-hand: the camera is fixed (``X = base_T_cam``) and the gripper presents
     the target (``Z = gripper_T_target``) inside the camera's view cone.
@@ -74,12 +112,8 @@ def stations(
     if Z is None:
         Z = se3.make(Rotation.random(random_state=rng).as_matrix(), rng.uniform(-0.8, 0.8, 3)) \
             if setup == "eye_in_hand" else random_transform(rng, (0.0, 40.0), (0.0, 0.1))
-    # directions inside a cone about +z, uniform in solid angle
-    cos_min = np.cos(np.radians(cone_deg))
-    c = rng.uniform(cos_min, 1.0, n)
-    phi = rng.uniform(0, 2 * np.pi, n)
-    s = np.sqrt(1 - c**2)
-    d = np.stack([s * np.cos(phi), s * np.sin(phi), c], -1) * rng.uniform(*distance, n)[:, None]
+    # camera positions on the printed side of the board (target -z, OpenCV's convention)
+    d = front_positions(rng, n, cone_deg=cone_deg, distance=distance)
     roll = rng.uniform(-np.pi, np.pi, n)
     centre = rng.normal(scale=0.02, size=(n, 3)) * [1, 1, 0]
     if setup == "eye_in_hand":
@@ -91,6 +125,50 @@ def stations(
         cam_T_target = se3.inv(look_at(d, centre, roll))
         base_T_gripper = X @ cam_T_target @ se3.inv(Z)
     return Stations(base_T_gripper, cam_T_target, X, Z, setup)
+
+
+def planar_stations(
+    rng: np.random.Generator,
+    n: int,
+    *,
+    tilt_deg: float = 0.0,
+    height=(0.35, 0.5),
+    reach: float = 0.15,
+) -> Stations:
+    """``n`` noise-free eye-in-hand stations of a SCARA-like robot: the gripper points down and
+    turns about the base z axis only (plus a tilt about a random horizontal axis, uniform in
+    ``+-tilt_deg``, for nearly planar sets), above a target lying on the table.
+
+    With ``tilt_deg=0`` every motion rotates about base z: Zhuang & Roth 1991, Lemma 2 fails, and
+    the rotation of X about that axis and its translation along it are not determined.
+    """
+    X = se3.make(se3.rot(rng.normal(size=3), np.radians(rng.uniform(5.0, 20.0))),
+                 rng.uniform(-0.06, 0.06, 3))
+    down = se3.rot(np.array([1.0, 0.0, 0.0]), np.pi)                 # z pointing down
+    Z = se3.make(down @ se3.rot(np.array([0.0, 0.0, 1.0]), rng.uniform(-np.pi, np.pi)),
+                 np.array([0.5, 0.0, 0.0]) + rng.uniform(-0.02, 0.02, 3) * [1, 1, 0])
+    phi = rng.uniform(-np.pi, np.pi, n)
+    ax = rng.normal(size=(n, 3)) * [1, 1, 0]
+    tilt = np.radians(rng.uniform(-tilt_deg, tilt_deg, n))
+    R = se3.rot(np.broadcast_to([0.0, 0.0, 1.0], (n, 3)), phi) @ se3.rot(ax, tilt) @ down
+    p = Z[:3, 3] + np.column_stack([rng.uniform(-reach, reach, (n, 2)), rng.uniform(*height, n)])
+    G = se3.make(R, p)
+    C = se3.inv(G @ X) @ Z
+    return Stations(G, C, X, Z, "eye_in_hand")
+
+
+def weak_stations(rng: np.random.Generator, n: int, *, max_angle_deg: float = 5.0, offset_m: float = 0.05) -> Stations:
+    """``n`` noise-free eye-in-hand stations with weak motions: views within ``max_angle_deg`` of
+    one look-at view (rotations about random axes), the camera moved by up to ``offset_m`` - small
+    rotations, so that noise is strongly amplified (Tsai & Lenz 1989's first guideline violated)."""
+    ref = stations(rng, 1)
+    target_T_cam0 = se3.inv(ref.cam_T_target[0])
+    ax = rng.normal(size=(n, 3))
+    ang = np.radians(max_angle_deg) * np.cbrt(rng.uniform(0.0, 1.0, n))
+    dT = se3.make(se3.rot(ax, ang), rng.uniform(-offset_m, offset_m, (n, 3)))
+    C = se3.inv(target_T_cam0 @ dT)
+    G = ref.Z @ se3.inv(C) @ se3.inv(ref.X)
+    return Stations(G, C, ref.X, ref.Z, "eye_in_hand")
 
 
 def add_noise(
