@@ -133,7 +133,7 @@ def noise_levels(noise: dict | None) -> dict | None:
     if lumped:
         out["lumped"] = lumped
     if "robot_share" in noise:
-        out["robot_share_of_residual_variance"] = noise["robot_share"]
+        out["robot_share_of_residual_variance"] = {k: float(v) for k, v in noise["robot_share"].items()}
     return out
 
 
