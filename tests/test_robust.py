@@ -70,7 +70,16 @@ def test_mispaired_station_is_named():
     res = handeye.calibrate(G, ns.cam_T_target, robust=True)
     assert set(np.flatnonzero(~res.inliers)) == {4, 11}
     reasons = {r["station"]: r for r in res.rejected}
-    assert reasons[4]["kind"] == "mispaired" and "station 11" in reasons[4]["reason"]
+    # indices 4 and 11 are stations 5 and 12 in what a person reads (1-based)
+    assert reasons[4]["kind"] == "mispaired" and "station 12" in reasons[4]["reason"]
+    summary = res.summary()
+    assert "  station 5: sensor pose fits the robot pose of station 12" in summary
+    assert "residuals per station, 18 inliers:" in summary and "residuals per station, 2 rejected:" in summary
+    d = res.to_dict()
+    assert d["residuals"]["inliers"]["n_stations"] == 18 and d["residuals"]["rejected"]["n_stations"] == 2
+    assert d["outliers"]["station_index_base"] == 0
+    # the rejected stations' misfit is reported apart from the inliers' fit
+    assert d["residuals"]["rejected"]["translation_mm"]["rms"] > 10 * d["residuals"]["inliers"]["translation_mm"]["rms"]
 
 
 def test_clean_data_keep_every_station():

@@ -224,7 +224,7 @@ def test_flip_case_near_fronto_parallel_is_flagged(cam):
 def test_rejections_carry_reasons(cam):
     t = parse_target("chessboard:9x6:0.025")
     r = assess_image("empty", np.full((480, 640), 90, np.uint8), t, cam)
-    assert not r.accepted and r.reason == "target not found"
+    assert not r.accepted and r.reason.startswith("target not found")
     C = visible_stations(np.random.default_rng(2), 1, t, cam).cam_T_target[0]
     sharp = assess_image("sharp", render(t, cam, C), t, cam)
     blurred = assess_image("blur", render(t, cam, C, blur_px=2.5), t, cam, thresholds=Thresholds(min_sharpness=0.6 * sharp.sharpness))
@@ -278,11 +278,14 @@ def test_pipeline_recovers_X_eye_to_hand(cam):
     fixed = calibrate_images(ds.base_T_gripper, ds.images, ds.target, off, setup="eye_to_hand")
     assert abs(joint.intrinsics.K[0, 0] - cam.K[0, 0]) < 0.2 * abs(off.K[0, 0] - cam.K[0, 0])
     assert se3.pose_error(joint.X, ds.X)[1] < 0.5 < se3.pose_error(fixed.X, ds.X)[1]
-    # a wrong robot pose shows up as one image that fits badly, and is named
+    # a wrong robot pose is found by testing it against the other stations, and named 1-based
+    # with its image (was: "image 4 fits the refined calibration poorly", a fixed 2.5x factor)
     G = ds.base_T_gripper.copy()
     G[4, :3, 3] += [0.02, 0.0, 0.0]
     bad = calibrate_images(G, ds.images, ds.target, cam, setup="eye_to_hand")
-    assert any(w.startswith("image 4 fits the refined calibration poorly") for w in bad.warnings), bad.warnings
+    flagged = [w for w in bad.warnings if "its robot pose is off by" in w]
+    assert len(flagged) == 1 and flagged[0].startswith("station 5 (image 5)"), bad.warnings
+    assert "20.0" in flagged[0] or "19.9" in flagged[0] or "20.1" in flagged[0]
 
 
 def test_ambiguous_poses_are_settled_by_the_robot():
@@ -324,7 +327,7 @@ def test_cli_end_to_end_recovers_X(dataset, tmp_path, capsys):
                "--overlays", str(tmp_path / "ov")])
     text = capsys.readouterr().out
     assert rc == 0
-    assert "rejected" in text and "img_003.png: target not found" in text
+    assert "rejected station 4 (img_003.png): target not found: no chessboard corners found" in text
     res = yaml.safe_load(out.read_text())
     X = np.array(res["X"]["matrix"])
     e_rot, e_mm = se3.pose_error(X, ds.X)

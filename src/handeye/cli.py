@@ -112,11 +112,11 @@ def _add_calibrate(p) -> None:
                    help="how stations are paired into motions (default auto: all pairs up to 100 stations)")
     _add_estimation(p)
     v = p.add_argument_group("image input (instead of --sensor; needs handeye[vision])")
-    v.add_argument("--images", metavar="GLOB", help="images of a target, one per robot pose in sorted file-name "
-                   "order, e.g. 'shots/*.png'")
+    v.add_argument("--images", metavar="GLOB", help="images of a target, one per robot pose in natural file-name "
+                   "order (image-9 before image-10; the order used is printed), e.g. 'shots/*.png'")
     v.add_argument("--target", metavar="SPEC", help="calibration target, e.g. chessboard:9x6:0.0236 "
                    "(inner corners, square m), charuco:8x6:0.03:0.022[:DICT], acircles:4x11:0.02, "
-                   "apriltag:36h11:ID:SIZE, aprilgrid:6x6:0.04:0.012")
+                   "apriltag:36h11[:ID]:SIZE (no ID: the tag in view), aprilgrid:6x6:0.04:0.012")
     v.add_argument("--intrinsics", metavar="FILE|SPEC", help="OpenCV YAML/JSON or ROS camera_info file, or "
                    "fx,fy,cx,cy[,k1,k2,p1,p2,k3]; default: calibrate them from the images")
     v.add_argument("--refine-intrinsics", action="store_true", help="refine the intrinsics jointly with X and Z")
@@ -196,14 +196,25 @@ def _run_calibrate_images(args) -> int:
     if not args.target:
         raise HandEyeError("--images needs --target SPEC, e.g. --target chessboard:9x6:0.0236")
     pose_level = [flag for flag, on in (("--no-refine", args.no_refine), ("--robust", args.robust),
-                                        ("--robot-noise", args.robot_noise), ("--sensor-noise", args.sensor_noise),
+                                        ("--sensor-noise", args.sensor_noise),
                                         ("--estimate-scale", args.estimate_scale), ("--loss", args.loss != "linear"),
                                         ("--noise", args.noise != "auto")) if on]
     if pose_level:
         raise HandEyeError(f"{', '.join(pose_level)} apply to pose inputs, not to --images: images are refined on "
-                           "their pixels (pixel noise estimated from the fit) and bad images are rejected by the "
-                           "image quality checks")
+                           "their pixels (pixel noise and robot pose error estimated from the fit; give a known "
+                           "robot error with --robot-noise) and bad images are rejected by the image quality checks")
     from .vision.pipeline import calibrate_images
+
+    robot_noise = "estimate"
+    if args.robot_noise:
+        import math
+
+        rot_deg, trans_mm = args.robot_noise
+        if not (math.isfinite(rot_deg) and math.isfinite(trans_mm)) or rot_deg < 0 or trans_mm < 0:
+            raise HandEyeError(f"--robot-noise {rot_deg:g} {trans_mm:g}: sigmas must be finite and not negative")
+        if (rot_deg == 0) != (trans_mm == 0):
+            raise HandEyeError("--robot-noise with --images: give both sigmas > 0, or both 0 (robot poses exact)")
+        robot_noise = {"robot_rot": math.radians(rot_deg), "robot_trans": trans_mm * 1e-3}
 
     robot = read_stations(args.robot, units=args.robot_units or args.units, name="base_T_gripper",
                           orthonormalize=args.orthonormalize)
@@ -215,7 +226,8 @@ def _run_calibrate_images(args) -> int:
         warnings.simplefilter("ignore")
         result = calibrate_images(robot, args.images, args.target, args.intrinsics,
                                   setup=args.setup.replace("-", "_"), method=args.method, pairing=args.pairing,
-                                  refine_intrinsics=args.refine_intrinsics, overlays=args.overlays)
+                                  refine_intrinsics=args.refine_intrinsics, robot_noise=robot_noise,
+                                  overlays=args.overlays)
     inputs = {"robot": args.robot, "images": args.images,
               "intrinsics": args.intrinsics or "calibrated from the images"}
     data = result_dict(result, inputs=inputs)

@@ -78,6 +78,13 @@ def uncertainty(T: np.ndarray, cov: np.ndarray, level: float = 0.95, dof: int | 
     }
 
 
+def _rms_block(rot_deg: np.ndarray, trans_mm: np.ndarray) -> dict:
+    """RMS and max of a subset of the per-station residuals."""
+    return {"n_stations": int(len(rot_deg)),
+            "rotation_deg": {"rms": float(np.sqrt(np.mean(rot_deg**2))), "max": float(rot_deg.max())},
+            "translation_mm": {"rms": float(np.sqrt(np.mean(trans_mm**2))), "max": float(trans_mm.max())}}
+
+
 SAMPLE_LAYOUT = "x, y, z, qx, qy, qz, qw (translation in metres, quaternion scalar last)"
 
 
@@ -147,6 +154,9 @@ class Calibration:
     inliers: np.ndarray | None = None
     rejected: list | None = None
 
+    #: How a refined result was refined (the summary's and the result file's wording).
+    REFINEMENT = "maximum-likelihood refinement"
+
     @property
     def frames(self) -> dict:
         """``{"X": (parent, child), "Z": (parent, child)}`` for this setup."""
@@ -177,6 +187,9 @@ class Calibration:
                 "translation_mm": {"rms": float(np.sqrt(np.mean(self.residual_trans_mm**2))),
                                    "max": float(self.residual_trans_mm.max()),
                                    "per_station": [float(v) for v in self.residual_trans_mm]},
+                **({"inliers": _rms_block(self.residual_rot_deg[inl], self.residual_trans_mm[inl]),
+                    "rejected": _rms_block(self.residual_rot_deg[~inl], self.residual_trans_mm[~inl])}
+                   if (inl := self._inlier_mask()) is not None else {}),
             },
             "diagnostics": self.diagnostics.to_dict(),
             "warnings": list(self.warnings),
@@ -184,6 +197,12 @@ class Calibration:
             **({"samples": samples_dict(self.base_T_gripper, self.cam_T_target)}
                if self.base_T_gripper is not None and self.cam_T_target is not None else {}),
         }
+
+    def _inlier_mask(self):
+        """The inliers as a bool array when some station was rejected, else None."""
+        if self.inliers is None or np.all(self.inliers):
+            return None
+        return np.asarray(self.inliers, bool)
 
     def _extra_dict(self) -> dict:
         out = {"refined": bool(self.refined)}
@@ -199,7 +218,8 @@ class Calibration:
             out["sensor_scale"] = {"value": float(self.scale),
                                    "std": None if self.scale_std is None else float(self.scale_std)}
         if self.inliers is not None:
-            out["outliers"] = {"inliers": [bool(v) for v in self.inliers],
+            out["outliers"] = {"station_index_base": 0,   # messages, summary and report number stations from 1
+                               "inliers": [bool(v) for v in self.inliers],
                                "n_rejected": int((~np.asarray(self.inliers)).sum()),
                                "stations": list(self.rejected or [])}
         return out
@@ -207,7 +227,7 @@ class Calibration:
     def summary(self) -> str:
         """A readable multi-line summary naming frames, units and quaternion order."""
         d = self.to_dict()
-        how = f"{self.method} + maximum-likelihood refinement" if self.refined else f"{self.method} (closed form)"
+        how = f"{self.method} + {self.REFINEMENT}" if self.refined else f"{self.method} (closed form)"
         lines = [f"handeye: {self.setup.replace('_', '-')} calibration, method {how}, "
                  f"{self.n_stations} stations, {self.n_motions} motions ({self.pairing} pairing)"]
         for key in ("X", "Z"):
@@ -220,9 +240,18 @@ class Calibration:
                 f"  axis-angle           : axis {' '.join(f'{v: .4f}' for v in p['axis'])}, angle {p['angle_deg']:.4f} deg",
             ]
         r = d["residuals"]
-        lines.append(f"residuals per station: rotation rms {r['rotation_deg']['rms']:.4f} deg "
-                     f"(max {r['rotation_deg']['max']:.4f}), translation rms {r['translation_mm']['rms']:.3f} mm "
-                     f"(max {r['translation_mm']['max']:.3f})")
+        if self.inliers is not None and not np.all(self.inliers):
+            # robust mode: the inliers' fit and the rejected stations' misfit, never mixed
+            inl = np.asarray(self.inliers, bool)
+            for what, m in (("inliers", inl), ("rejected", ~inl)):
+                rr, tt = self.residual_rot_deg[m], self.residual_trans_mm[m]
+                lines.append(f"residuals per station, {int(m.sum())} {what}: rotation rms "
+                             f"{np.sqrt(np.mean(rr**2)):.4f} deg (max {rr.max():.4f}), translation rms "
+                             f"{np.sqrt(np.mean(tt**2)):.3f} mm (max {tt.max():.3f})")
+        else:
+            lines.append(f"residuals per station: rotation rms {r['rotation_deg']['rms']:.4f} deg "
+                         f"(max {r['rotation_deg']['max']:.4f}), translation rms {r['translation_mm']['rms']:.3f} mm "
+                         f"(max {r['translation_mm']['max']:.3f})")
         g = self.diagnostics
         lines.append(f"motions: angles {g.angle_min_deg:.1f}..{g.angle_max_deg:.1f} deg (median {g.angle_median_deg:.1f}), "
                      f"axis spread {g.axis_spread_deg:.1f} deg, largest angle between axes {g.max_axis_angle_deg:.1f} deg")
@@ -253,5 +282,5 @@ class Calibration:
         if self.inliers is not None:
             o = d["outliers"]
             lines.append(f"robust: {o['n_rejected']} of {self.n_stations} stations rejected")
-            lines += [f"  station {r['station']}: {r['reason']}" for r in o["stations"]]
+            lines += [f"  station {r['station'] + 1}: {r['reason']}" for r in o["stations"]]
         return lines

@@ -177,7 +177,7 @@ def explain(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndarray,
         if fit.any():
             j = int(np.flatnonzero(fit)[np.argmin(rr[fit] / tol_rot + rt[fit] / tol_tr)])
             out.append({"station": int(i), "kind": "mispaired",
-                        "reason": f"sensor pose fits the robot pose of station {j}, not its own: the poses "
+                        "reason": f"sensor pose fits the robot pose of station {j + 1}, not its own: the poses "
                                   f"are paired wrongly (timestamps or order) ({what})"})
             continue
         kind = "rotation and translation" if r_rot[i] > tol_rot and r_tr[i] > tol_tr else \

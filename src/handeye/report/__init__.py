@@ -162,7 +162,12 @@ def _rejected(data: dict) -> tuple[list, str]:
     n = len((rej or {}).get("inliers", [])) if isinstance(rej, dict) else 0
     head = f"<p>{len(items)} of {n} stations rejected.</p>" if n else ""
     if all(isinstance(r, dict) for r in items):
-        body = "".join(f"<tr><td class='num'>{escape(str(r.get('station', r.get('index', ''))))}</td>"
+        def number(r):   # stations are numbered from 1 for people; the file holds 0-based indices
+            i = r.get("station", r.get("index", ""))
+            return i + 1 if isinstance(i, int) and base == 0 else i
+
+        base = (rej or {}).get("station_index_base", 0) if isinstance(rej, dict) else 0
+        body = "".join(f"<tr><td class='num'>{escape(str(number(r)))}</td>"
                        f"<td>{escape(str(r.get('kind', '')))}</td><td>{escape(str(r.get('reason', '')))}</td></tr>"
                        for r in items)
         table = f"<table><tr><th>station</th><th>kind</th><th>reason</th></tr>{body}</table>"
@@ -195,9 +200,9 @@ def _scene(data: dict) -> tuple[str, dict] | tuple[None, None]:
     frames += [(nm("cam") if len(cams) == 1 else "", T, L if len(cams) == 1 else 0.5 * L) for T in cams[::step]]
     frames += [("", T, 0.35 * L) for T in G[::step]]
     if len(targets) > 1:
-        frames[1] = (nm("target") + " (station 0)", targets[0], 0.5 * L)
+        frames[1] = (nm("target") + " (station 1)", targets[0], 0.5 * L)
     if len(cams) > 1:
-        frames[1 + len(targets[::step])] = (nm("cam") + " (station 0)", cams[0], 0.5 * L)
+        frames[1 + len(targets[::step])] = (nm("cam") + " (station 1)", cams[0], 0.5 * L)
     segs = svg.frame_segments(frames)
     paths = [(G[:, :3, 3], "#555")]
     out = svg.scene_svg(segs, paths)

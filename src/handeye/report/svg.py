@@ -40,10 +40,10 @@ def bar_chart(values, *, title: str, unit: str, svg_id: str, highlight=(), rms: 
         h = 0.0 if not np.isfinite(val) else H * min(val, top) / top
         cls = "bar rejected" if i in hl else "bar"
         out.append(f'<rect class="{cls}" data-station="{i}" x="{ml + i * bw + 0.15 * bw:.2f}" y="{mt + H - h:.2f}" '
-                   f'width="{0.7 * bw:.2f}" height="{h:.2f}"><title>station {i}: {val:.4g} {escape(unit)}'
+                   f'width="{0.7 * bw:.2f}" height="{h:.2f}"><title>station {i + 1}: {val:.4g} {escape(unit)}'
                    f'{" (rejected)" if i in hl else ""}</title></rect>')
         if n <= 40 or i % max(1, n // 20) == 0:
-            out.append(f'<text x="{ml + (i + 0.5) * bw:.1f}" y="{mt + H + 14}" class="tick" text-anchor="middle">{i}</text>')
+            out.append(f'<text x="{ml + (i + 0.5) * bw:.1f}" y="{mt + H + 14}" class="tick" text-anchor="middle">{i + 1}</text>')
     if rms is not None and np.isfinite(rms):
         y = mt + H - H * min(rms, top) / top
         out.append(f'<line x1="{ml}" y1="{y:.1f}" x2="{ml + W}" y2="{y:.1f}" class="rms"/>'

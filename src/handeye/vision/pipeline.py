@@ -5,8 +5,12 @@
     images --detect--> points --PnP (IPPE)--> cam_T_target --handeye.calibrate--> X0, Z0
            --refine_reprojection--> X, Z (+ covariance, pixel and mm residuals)
 
-Images are paired with robot poses in sorted file-name order.  Rejected images (target not
-found, too few points, blurry, bad fit) drop their station and are listed with the reason.
+Images are paired with robot poses in natural file-name order (``image-9`` before
+``image-10``), which the summary prints.  Stations are numbered from 1 in that order (station k
+is robot pose row k) in every message, the summary and the report.  Rejected images (target not
+found - with what was found instead -, too few points, blurry, bad fit) drop their station and
+are listed with the reason.  The refinement estimates the robot's pose error with X and Z
+(:mod:`.refine_reprojection`) and tests the robot poses against the images.
 The point order of half-turn-symmetric grids (an 8x6 chessboard) is made consistent across images
 with the rotation angles of the robot motions.  Ambiguous planar poses (two IPPE solutions that
 fit about equally) are settled by the robot too:
@@ -39,54 +43,82 @@ class VisionCalibration(Calibration):
     """A :class:`~handeye.Calibration` from images: X, Z refined on pixels, with their covariance.
 
     ``residual_rot_deg`` / ``residual_trans_mm`` compare the refined Z with each accepted
-    station's PnP prediction of it; ``reprojection`` holds the pixel-level fit.
+    station's PnP prediction of it; ``reprojection`` holds the pixel-level fit; ``stations``
+    the 1-based station number (robot pose row, image order) of every accepted image.
     """
+
+    REFINEMENT = "reprojection refinement"
 
     reprojection: ReprojectionFit | None = None
     images: list = field(default_factory=list)        # ImageResult per input image
     intrinsics: Intrinsics | None = None
     initial_X: np.ndarray | None = None
     target_spec: str = ""
+    stations: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         d = super().to_dict()
-        d["method"] = f"{self.method} + reprojection refinement"
+        d["method"] = f"{self.method} + {self.REFINEMENT}"
         d["target"] = self.target_spec
+        d["station_numbering"] = "1-based: station k is robot pose row k and the k-th image in the order used"
+        d["stations"] = list(self.stations)
         if self.reprojection is not None:
             d["reprojection"] = self.reprojection.to_dict()
-        d["images"] = [r.to_dict() for r in self.images]
+        d["images"] = [dict(r.to_dict(), station=k + 1) for k, r in enumerate(self.images)]
+        if self.notes:
+            d["notes"] = list(self.notes)
         return d
 
     def summary(self) -> str:
-        lines = [super().summary()]
+        base = super().summary().split("\n")
+        warn = [ln for ln in base if ln.startswith("WARNING: ")]
+        lines = [ln for ln in base if not ln.startswith("WARNING: ")]
         acc = [r for r in self.images if r.accepted]
         lines.append(f"images: {len(acc)} of {len(self.images)} used (target {self.target_spec})")
+        lines.append("image order (station = robot pose row): " +
+                     ", ".join(f"{k + 1} {Path(r.name).name}" for k, r in enumerate(self.images)))
         if self.intrinsics is not None:
             lines.append(f"intrinsics: {self.intrinsics.source}" +
                          (f" (RMS {self.intrinsics.rms_px:.3f} px)" if self.intrinsics.rms_px is not None else ""))
         f = self.reprojection
         if f is not None:
-            sr, st = f.std_X
             lines.append(f"reprojection fit: RMS {np.sqrt(np.mean(np.sum(f.residuals_px**2, -1))):.3f} px, "
-                         f"{np.sqrt(np.mean(f.residuals_mm**2)):.3f} mm at the target; "
-                         f"X 1-sigma {sr:.4f} deg, {st:.3f} mm")
-        for r in self.images:
+                         f"{np.sqrt(np.mean(f.residuals_mm**2)):.3f} mm at the target, pixel noise "
+                         f"{f.sigma_px:.3f} px")
+            if f.robot_sigma is not None:
+                how = "estimated" if f.robot_model == "estimate" else "given"
+                lines.append(f"robot pose error ({how}): {np.degrees(f.robot_sigma[0]):.4f} deg and "
+                             f"{1e3 * f.robot_sigma[1]:.3f} mm per axis (1 sigma) per station")
+            lines.append(f"robot poses vs images: {f.consistency.get('verdict', '')}")
+        for note in self.notes:
+            lines.append(f"note: {note}")
+        for k, r in enumerate(self.images):
             if not r.accepted:
-                lines.append(f"rejected {r.name}: {r.reason}")
+                lines.append(f"rejected station {k + 1} ({Path(r.name).name}): {r.reason}")
             for fl in r.flags:
-                lines.append(f"note {r.name}: {fl}")
-        return "\n".join(lines)
+                lines.append(f"note station {k + 1} ({Path(r.name).name}): {fl}")
+        return "\n".join(lines + warn)
+
+
+def _natural_key(path: str):
+    """Sort key that orders digit runs by value: ``image-9`` before ``image-10``."""
+    import re
+
+    return [(0, int(t), t) if t.isdigit() else (1, 0, t.lower()) for t in re.split(r"(\d+)", str(path))]
 
 
 def image_paths(pattern) -> list:
-    """Sorted files matching a glob pattern (or the files of a directory, or a list of paths)."""
+    """Files matching a glob pattern (or the files of a directory) in natural order
+    (``image-9`` before ``image-10``); a list of paths is kept in its order."""
     if isinstance(pattern, (list, tuple)):
         return [str(p) for p in pattern]
     p = Path(pattern)
     if p.is_dir():
-        files = sorted(str(f) for f in p.iterdir() if f.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm"))
+        files = sorted((str(f) for f in p.iterdir() if f.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm")),
+                       key=_natural_key)
     else:
-        files = sorted(_glob.glob(str(pattern)))
+        files = sorted(_glob.glob(str(pattern)), key=_natural_key)
     if not files:
         raise InputFileError(pattern, "no images match (quote the pattern so the shell does not expand it)")
     return files
@@ -101,13 +133,15 @@ def process_images(images, target: Target, intrinsics: Intrinsics | None, *, nam
                    thresholds: Thresholds | None = None, pixel_sigma: float | None = None):
     """Detect and assess every image; calibrate intrinsics from them first if none are given.
 
-    ``images`` are file paths or grey arrays.  Returns ``(results, intrinsics)``.
+    ``images`` are file paths or grey arrays.  Returns ``(results, intrinsics, target, note)``:
+    a tag target without an id is resolved to the tag seen in most images (``note`` says which).
     """
     grays, results = [], []
-    names = names or [str(im) if isinstance(im, (str, Path)) else f"image {k}" for k, im in enumerate(images)]
+    names = names or _names(images)
     for name, im in zip(names, images):
         g = read_gray(im) if isinstance(im, (str, Path)) else np.asarray(im)
         grays.append(g)
+    target, note = target.resolve(grays)
     sizes = {(g.shape[1], g.shape[0]) for g in grays if g is not None}
     if len(sizes) > 1:
         raise HandEyeError(f"the images have different sizes {sorted(sizes)}; one camera and resolution is expected")
@@ -124,11 +158,16 @@ def process_images(images, target: Target, intrinsics: Intrinsics | None, *, nam
             results.append(ImageResult(name, False, "cannot read image (missing, or not an image format OpenCV reads)"))
             continue
         if d is None:
-            results.append(ImageResult(name, False, "target not found", size=(g.shape[1], g.shape[0])))
+            results.append(ImageResult(name, False, target.explain_miss(g), size=(g.shape[1], g.shape[0])))
             continue
         results.append(assess_image(name, g, target, intrinsics, detection=d, thresholds=thresholds,
                                     pixel_sigma=pixel_sigma))
-    return results, intrinsics
+    return results, intrinsics, target, note
+
+
+def _names(images) -> list:
+    """Display names: file paths, or ``image 1``, ``image 2`` ... (1-based) for arrays."""
+    return [str(im) if isinstance(im, (str, Path)) else f"image {k + 1}" for k, im in enumerate(images)]
 
 
 def _settle_half_turns(H, results, target: Target, intr: Intrinsics, pixel_sigma=None) -> None:
@@ -199,6 +238,7 @@ def calibrate_images(
     refine_intrinsics: bool = False,
     thresholds: Thresholds | None = None,
     pixel_sigma: float | None = None,
+    robot_noise="estimate",
     overlays=None,
 ) -> VisionCalibration:
     """Hand-eye calibration from images of a target and the robot poses they were taken at.
@@ -206,7 +246,7 @@ def calibrate_images(
     Parameters
     ----------
     base_T_gripper : array_like (N, 4, 4)
-        One robot pose per image, in the images' (sorted) order, metres.
+        One robot pose per image, in the images' (natural file-name) order, metres.
     images : str, list of str, or list of arrays
         A glob pattern (``'shots/*.png'``), a directory, file paths, or grey images.
     target : str or Target
@@ -215,9 +255,15 @@ def calibrate_images(
         A file, a ``fx,fy,cx,cy[,k1,k2,p1,p2,k3]`` spec, an :class:`Intrinsics`; None calibrates
         them from the same images (and then also refines them with X and Z).
     setup, method, pairing
-        As :func:`handeye.calibrate`, which gives the initial X and Z from the PnP poses.
+        As :func:`handeye.calibrate`, which gives the initial X and Z from the PnP poses
+        (``method`` is that starting estimate; the result is the reprojection refinement's).
     refine_intrinsics : bool
         Refine intrinsics jointly with X and Z.
+    pixel_sigma : float, optional
+        Known pixel noise (px); estimated if None.
+    robot_noise : "estimate" (default), "exact" or handeye.refine.Noise
+        The robot's pose error: estimated jointly, taken as zero, or given
+        (:func:`~handeye.vision.refine_reprojection.refine_reprojection`).
     overlays : str or Path, optional
         Directory to write one overlay image per input (detected points green circles,
         reprojected points red crosses, rejection reasons in red).
@@ -232,17 +278,19 @@ def calibrate_images(
         imgs, names = paths, paths
     else:
         imgs = list(images)
-        names = [str(im) if isinstance(im, (str, Path)) else f"image {k}" for k, im in enumerate(imgs)]
+        names = _names(imgs)
     G = se3.check_poses(base_T_gripper, "base_T_gripper")
     if len(G) != len(imgs):
         raise HandEyeError(f"{len(G)} robot poses for {len(imgs)} images: one robot pose per image is needed, "
-                           "in the images' sorted file-name order")
+                           "in the images' natural file-name order (image-9 before image-10)")
     if intr is None:
         refine_intrinsics = True
-    results, intr = process_images(imgs, tgt, intr, names=names, thresholds=thresholds, pixel_sigma=pixel_sigma)
+    results, intr, tgt, note = process_images(imgs, tgt, intr, names=names, thresholds=thresholds,
+                                              pixel_sigma=pixel_sigma)
     ok = [k for k, r in enumerate(results) if r.accepted]
     if len(ok) < 3:
-        reasons = "; ".join(f"{Path(r.name).name}: {r.reason}" for r in results if not r.accepted)[:400]
+        reasons = "; ".join(f"station {k + 1} ({Path(r.name).name}): {r.reason}"
+                            for k, r in enumerate(results) if not r.accepted)[:600]
         raise HandEyeError(f"only {len(ok)} of {len(results)} images are usable, at least 3 are needed ({reasons})")
     Gok = G[ok]
     used = [results[k] for k in ok]
@@ -253,30 +301,66 @@ def calibrate_images(
         warnings.simplefilter("always")
         init = calibrate(Gok, C, setup=setup, method=method, pairing=pairing)
     fit = refine_reprojection(Gok, [r.detection for r in used], intr, init.X, init.Z, setup=setup,
-                              refine_intrinsics=refine_intrinsics, pixel_sigma=pixel_sigma)
+                              refine_intrinsics=refine_intrinsics, pixel_sigma=pixel_sigma, robot_noise=robot_noise)
     Zi = (Gok if setup == "eye_in_hand" else se3.inv(Gok)) @ fit.X @ C
     rot_res, trans_res = se3.pose_error(Zi, fit.Z[None])
-    msgs = [str(w.message) for w in target_warnings] + list(init.warnings) + [str(w.message) for w in caught if str(w.message) not in init.warnings]
-    med_fit = float(np.median(fit.rms_px))
-    med_pnp = float(np.median([r.pose.rms_px for r in used]))
-    if med_fit > max(10.0 * med_pnp, 3.0):
-        msgs.append(f"the robot poses and the images disagree: reprojection RMS {med_fit:.2f} px through X, Z and "
-                    f"the robot poses, {med_pnp:.2f} px per image alone (median); check the robot pose units, "
-                    "order and --setup, and that each image was taken at its pose")
-    worst = max(2.5 * med_fit, 1.0)
-    for j in np.flatnonzero(fit.rms_px > worst):
-        msgs.append(f"{Path(used[j].name).name} fits the refined calibration poorly (reprojection RMS "
-                    f"{fit.rms_px[j]:.2f} px, median {np.median(fit.rms_px):.2f} px): check its robot pose and detection")
+    msgs = [str(w.message) for w in target_warnings] + list(init.warnings) + \
+        [str(w.message) for w in caught if str(w.message) not in init.warnings]
+    for t in fit.station_tests + fit.image_tests:        # number the stations by robot pose row
+        t["station"] = ok[t["station"] - 1] + 1
+    msgs += _fit_warnings(fit, {k + 1: Path(r.name).name for k, r in enumerate(results)}, len(ok), C)
     if not fit.converged:
         msgs.append("reprojection refinement stopped at its iteration limit before converging")
+    comps = fit.variance_components
     result = VisionCalibration(
         X=fit.X, Z=fit.Z, setup=setup, method=method, pairing=pairing, n_stations=len(ok),
         n_motions=init.n_motions, residual_rot_deg=rot_res, residual_trans_mm=trans_res,
         diagnostics=init.diagnostics, warnings=list(dict.fromkeys(msgs)), base_T_gripper=Gok, cam_T_target=C,
-        reprojection=fit, images=results, intrinsics=fit.intrinsics, initial_X=init.X, target_spec=tgt.spec)
+        covariance=fit.cov_X, covariance_Z=fit.cov_Z, noise=fit.noise_description(),
+        noise_estimated=any(c["estimated"] for c in comps.values()), refined=True,
+        reprojection=fit, images=results, intrinsics=fit.intrinsics, initial_X=init.X, target_spec=tgt.spec,
+        stations=[k + 1 for k in ok], notes=[note] if note else [])
     if overlays is not None:
         write_overlays(result, imgs, overlays)
     return result
+
+
+#: Robot pose error beyond these (per axis, 1 sigma) is no robot's inaccuracy but a mistake:
+#: units, pose order, setup, or images not taken at their poses.
+GROSS_ROBOT_DEG, GROSS_ROBOT_FRACTION = 2.0, 0.05
+
+
+def _fit_warnings(fit: ReprojectionFit, names: dict, n_used: int, C) -> list:
+    """Warnings from the refinement's statistical tests (stations named 1-based, with the image)."""
+    msgs = []
+
+    def who(k):
+        return f"station {k} ({names[k]})"
+
+    c = fit.consistency
+    dist = float(np.median(np.linalg.norm(C[:, :3, 3], axis=1)))
+    if fit.robot_sigma is not None:
+        sr, st = fit.robot_sigma
+        if np.degrees(sr) > GROSS_ROBOT_DEG or st > GROSS_ROBOT_FRACTION * dist:
+            msgs.append(f"the robot poses and the images disagree far beyond a robot's accuracy: robot pose error "
+                        f"{np.degrees(sr):.2f} deg / {1e3 * st:.1f} mm per axis would be needed (camera-target "
+                        f"distance {1e3 * dist:.0f} mm); check the robot pose units, order and --setup, and that each "
+                        "image was taken at its pose")
+    elif not c.get("robot_fits", True):
+        msgs.append("the robot poses do not fit the images at the pixel level and were taken as exact, so their error "
+                    f"is forced into X and Z: {c.get('verdict', '')}")
+    for t in fit.station_tests:
+        if not t["fits"]:
+            msgs.append(f"{who(t['station'])}: its robot pose is off by {t['correction_deg']:.3f} deg / {t['correction_mm']:.2f} mm, "
+                        f"beyond the robot pose error of the other stations (F test, p = {t['p_bonferroni']:.2g} after "
+                        f"testing {n_used} stations): check that robot pose, and that the image was taken there")
+    for t in fit.image_tests:
+        if not t["fits"]:
+            msgs.append(f"{who(t['station'])}: the image fits its own pose worse than the other images (PnP RMS "
+                        f"{t['pnp_rms_px']:.2f} px against {t['others_pnp_rms_px']:.2f} px, F test p = "
+                        f"{t['p_bonferroni']:.2g} after testing {n_used} images): check its detection (blur, glare, "
+                        "a partly hidden or bent target)")
+    return msgs
 
 
 def write_overlays(result: VisionCalibration, images, directory) -> list:

@@ -70,8 +70,10 @@ from .intrinsics import Intrinsics
 
 #: Significance of the consistency tests (after the Bonferroni correction over stations).
 ALPHA = 1e-3
-#: An image is named as not fitting only if its own PnP RMS is also this many times the others'.
-IMAGE_RMS_RATIO = 2.0
+#: An image is named as not fitting only if its own PnP RMS is also this many times the others'
+#: and above IMAGE_RMS_FLOOR_PX: corner detectors have view-dependent errors of a few hundredths
+#: of a pixel that are significant on clean images but harmless.
+IMAGE_RMS_RATIO, IMAGE_RMS_FLOOR_PX = 2.0, 0.3
 #: Smallest robot variance relative to its start: below it the component counts as zero.
 ROBOT_FLOOR = 1e-12
 ROBOT_MODELS = ("estimate", "exact")
@@ -354,6 +356,7 @@ def refine_reprojection(
     tol: float = 1e-10,
     noise_tol: float = 1e-4,
     max_noise_iterations: int = 200,
+    station_tests_on: bool = True,
 ) -> ReprojectionFit:
     """Refine X and Z (and optionally the intrinsics) on the pixels of every image, estimating
     the robot's pose error jointly (module docstring).
@@ -376,6 +379,9 @@ def refine_reprojection(
         translation variances estimated from the data; ``"exact"``: robot poses taken as exact
         (the model of plain hand-eye reprojection refinement); a ``Noise`` with ``robot_rot``
         (rad) and ``robot_trans`` (m): the robot's error is known.
+    station_tests_on : bool
+        Test the stations most likely to carry a gross robot pose error, each against a fit
+        without it (``station_tests``); off inside those fits.
 
     Raises
     ------
@@ -564,8 +570,21 @@ def refine_reprojection(
                  "robot_rot": {"sigma": float(np.sqrt(sr2)), "redundancy": red[1], "estimated": estimated[1]},
                  "robot_trans": {"sigma": float(np.sqrt(st2)), "redundancy": red[2], "estimated": estimated[2]}}
         # Satterthwaite's effective degrees of freedom of the variance of X
-        denom = sum(sh**2 / max(rd, 1e-9) for sh, rd, e in zip(shares, red, estimated) if e)
-        dof = (float(1.0 / denom) if denom > 0 else float(npx - g)) if any(estimated) else None
+        # Satterthwaite's effective degrees of freedom of the variance of X: the shares c_k of the
+        # components in it, and the covariance 2 H^-1 of their estimated factors (components
+        # driven to zero carry no share and are left out)
+        est = np.array(estimated) & (np.array(shares) > 1e-9)
+        dof = None
+        if est.any():
+            Hm = _helmert_matrix(Npix, prior, Ninv, (rot_cols, tr_cols), (npx, 3 * n, 3 * n))[np.ix_(est, est)]
+            sh = np.array(shares)[est]
+            try:
+                v = float(sh @ np.linalg.solve(Hm, sh))
+            except np.linalg.LinAlgError:
+                v = 0.0
+            dof = float(min(1.0 / v, npx - g)) if v > 0 else float(npx - g)
+        elif any(estimated):
+            dof = float(npx - g)
     cov = 0.5 * (cov + cov.T)
 
     # 4. consistency: robot poses as given versus each image's own pose (nested F test)
@@ -588,20 +607,25 @@ def refine_reprojection(
     # 5. per station: its robot correction against the other stations' robot error, and its
     #    image's own PnP fit against the other images'
     station_tests, image_tests = [], []
-    if model == "estimate" and D is not None:
-        # diagonal redundancy numbers of each station's 6 pseudo-observations
-        Wd = 1.0 - np.diag(Ninv)[g:] * prior[g:]
-        rj = Wd.reshape(n, 6).sum(1)
-        om = (D[:, :3] ** 2).sum(1) / sr2 + (D[:, 3:] ** 2).sum(1) / st2
-        R_tot, O_tot = float(rj.sum()), float(om.sum())
-        for j in range(n):
-            if rj[j] <= 0.05 or R_tot - rj[j] <= 0.5 or O_tot - om[j] <= 0:
-                continue
-            Fj = (om[j] / rj[j]) / ((O_tot - om[j]) / (R_tot - rj[j]))
-            pj = min(1.0, n * float(fdist.sf(Fj, rj[j], R_tot - rj[j])))
-            station_tests.append({"station": j + 1, "F": float(Fj), "p_bonferroni": pj,
-                                  "correction_deg": float(np.degrees(np.linalg.norm(D[j, :3]))),
-                                  "correction_mm": float(1e3 * np.linalg.norm(D[j, 3:]))})
+    if model == "estimate" and D is not None and station_tests_on and n >= 5:
+        # candidates by the grouped outlier statistic of each station's correction (Baarda's
+        # data snooping for a group of observations): d_j^T Q_vv,j^+ d_j, Q_vv,j = Sigma_j - N^-1_jj
+        ar_n = np.arange(n)
+        Bjj = Ninv[g:, g:].reshape(n, 6, n, 6)[ar_n, :, ar_n, :]
+        Sig = np.diag(np.r_[[sr2] * 3, [st2] * 3])
+        Qvv = Sig[None] - Bjj
+        stat = np.einsum("ni,nij,nj->n", D, np.linalg.pinv(Qvv, rcond=1e-10, hermitian=True), D)
+        excluded = []
+        for _ in range(min(3, n - 4)):
+            cand = int(max((k for k in range(n) if k not in excluded), key=lambda k: stat[k]))
+            keep = [k for k in range(n) if k not in excluded and k != cand]
+            test = _leave_out_test(G, detections, keep, cand, intr, X, Z, setup, pixel_sigma, n)
+            if test is None:
+                break
+            station_tests.append(test)
+            if test["p_bonferroni"] >= ALPHA:
+                break
+            excluded.append(cand)
     for j in range(n):
         rest = dof_pnp - dof_pnp_i[j]
         if dof_pnp_i[j] <= 0 or rest <= 0 or ssr_pnp - ssr_pnp_i[j] <= 0:
@@ -611,9 +635,8 @@ def refine_reprojection(
         image_tests.append({"station": j + 1, "F": float(Fj), "p_bonferroni": pj,
                             "pnp_rms_px": float(np.sqrt(ssr_pnp_i[j] / cnt[j])),
                             "others_pnp_rms_px": float(np.sqrt((ssr_pnp - ssr_pnp_i[j]) / (npx - 2 * cnt[j]))),
-                            "fits": bool(pj >= ALPHA or np.sqrt(Fj) < IMAGE_RMS_RATIO)})
-    for t in station_tests:
-        t["fits"] = bool(t["p_bonferroni"] >= ALPHA)
+                            "fits": bool(pj >= ALPHA or np.sqrt(Fj) < IMAGE_RMS_RATIO
+                                         or np.sqrt(ssr_pnp_i[j] / cnt[j]) < IMAGE_RMS_FLOOR_PX)})
 
     f = float(np.mean(np.diag(intr.K)[:2]))
     res_mm = 1e3 * np.linalg.norm(r, axis=-1) * depth / f
@@ -631,13 +654,64 @@ def refine_reprojection(
         rms_px_exact=rms_exact, pnp_rms_px=np.sqrt(ssr_pnp_i / cnt), noise_iterations=noise_it)
 
 
-def _helmert(Npix, prior, Ninv, robot_cols, counts, quad, estimated) -> np.ndarray:
-    """One step of Helmert's variance component estimation (Koch 1999, sec. 3.6.3): variance
-    factors ``f`` of the pixel, robot-rotation and robot-translation groups from
-    ``sum_l [delta_kl (n_k - 2 tr(N^-1 N_k)) + tr(N^-1 N_k N^-1 N_l)] f_l = v_k^T P_k v_k``,
-    solved with ``f >= 0`` (a component may be zero); factors of given components stay 1."""
-    from scipy.optimize import nnls
+def _own_correction(Gj, det, X, Z, intr: Intrinsics, setup: str, d0, iterations: int = 30):
+    """The robot pose correction ``[e, n]`` that makes one station's image fit X and Z best (its
+    pixels alone), with the Jacobians of its pixels w.r.t. the correction and to X, Z."""
+    d = np.array(d0, float).reshape(1, 6)
+    idx = np.zeros(len(det), int)
+    for it in range(iterations + 1):
+        H = _H(_correct(Gj[None], d), setup)
+        uv, Jxz, _, Jg = reprojection_jacobian(X, Z, H, intr, det.object_points, idx, robot=setup)
+        Jd = np.concatenate([Jg[:, :, :3] @ _right_jacobian(d[:, :3])[0], Jg[:, :, 3:]], -1).reshape(-1, 6)
+        r = (det.image_points - uv).ravel()
+        step = np.linalg.lstsq(Jd, r, rcond=None)[0]
+        if it == iterations or np.abs(step).max() < 1e-13:
+            break
+        d = d + step
+    return d[0], Jd, Jxz.reshape(-1, 12), r
 
+
+def _leave_out_test(G, detections, keep, j, intr, X, Z, setup, pixel_sigma, n_tested):
+    """Station ``j``'s robot pose against a fit of the stations ``keep``: the correction its own
+    image needs, normalized by the other stations' robot error, its pixel noise and the
+    uncertainty of their X and Z; ``chi^2_6`` scaled, tested as ``F(6, nu)`` with ``nu`` the
+    robot components' redundancy, Bonferroni-corrected for ``n_tested`` stations."""
+    from scipy.stats import f as fdist
+
+    try:
+        sub = refine_reprojection(G[keep], [detections[k] for k in keep], intr, X, Z, setup=setup,
+                                  pixel_sigma=pixel_sigma, robot_noise="estimate", station_tests_on=False)
+    except HandEyeError:
+        return None
+    dj, Jd, Jxz, r = _own_correction(G[j], detections[j], sub.X, sub.Z, intr, setup, np.zeros(6))
+    JtJ = Jd.T @ Jd
+    Jinv = np.linalg.pinv(JtJ, rcond=1e-12, hermitian=True)
+    B = -Jinv @ Jd.T @ Jxz
+    sr, st = sub.robot_sigma
+    parts = [np.diag(np.r_[[sr**2] * 3, [0.0] * 3]), np.diag(np.r_[[0.0] * 3, [st**2] * 3]),
+             sub.sigma_px**2 * Jinv + B @ sub.covariance[:12, :12] @ B.T]
+    Ctot = sum(parts)
+    T = float(dj @ np.linalg.solve(Ctot, dj))
+    # Satterthwaite: the reference covariance is a sum of estimated parts, each with its dof
+    comps = sub.variance_components
+    reds = [comps["robot_rot"]["redundancy"], comps["robot_trans"]["redundancy"],
+            sub.dof if sub.dof is not None else np.inf]
+    Ci = np.linalg.inv(Ctot)
+    shares = [float(np.trace(Ci @ P_)) / 6.0 for P_ in parts]
+    denom = sum(sh**2 / max(rd, 1e-9) for sh, rd in zip(shares, reds))
+    nu = float(min(1.0 / denom, 1e6)) if denom > 0 else 1e6
+    p = min(1.0, n_tested * float(fdist.sf(T / 6.0, 6, nu)))
+    return {"station": j + 1, "test": "leave-one-out: the correction its image needs, against the other stations' "
+                                      "robot error (F(6, nu), Bonferroni)",
+            "statistic": T / 6.0, "dof": [6, float(nu)], "p_bonferroni": p, "fits": bool(p >= ALPHA),
+            "correction_deg": float(np.degrees(np.linalg.norm(dj[:3]))),
+            "correction_mm": float(1e3 * np.linalg.norm(dj[3:]))}
+
+
+def _helmert_matrix(Npix, prior, Ninv, robot_cols, counts) -> np.ndarray:
+    """Helmert's matrix ``H_kl = delta_kl (n_k - 2 tr(N^-1 N_k)) + tr(N^-1 N_k N^-1 N_l)`` of the
+    pixel, robot-rotation and robot-translation groups; ``2 H^-1`` is the covariance of the
+    estimated variance factors (Koch 1999, sec. 3.6.3)."""
     M = [Ninv @ Npix]
     for cols in robot_cols:
         Mk = np.zeros_like(Ninv)
@@ -645,8 +719,18 @@ def _helmert(Npix, prior, Ninv, robot_cols, counts, quad, estimated) -> np.ndarr
         M.append(Mk)
     K = len(M)
     H = np.array([[float(np.sum(M[k] * M[m].T)) for m in range(K)] for k in range(K)])
-    tr = np.array([float(np.trace(Mk)) for Mk in M])
-    H += np.diag(np.asarray(counts, float) - 2 * tr)
+    return H + np.diag(np.asarray(counts, float) - 2 * np.array([float(np.trace(Mk)) for Mk in M]))
+
+
+def _helmert(Npix, prior, Ninv, robot_cols, counts, quad, estimated) -> np.ndarray:
+    """One step of Helmert's variance component estimation (Koch 1999, sec. 3.6.3): variance
+    factors ``f`` of the pixel, robot-rotation and robot-translation groups from
+    ``sum_l [delta_kl (n_k - 2 tr(N^-1 N_k)) + tr(N^-1 N_k N^-1 N_l)] f_l = v_k^T P_k v_k``,
+    solved with ``f >= 0`` (a component may be zero); factors of given components stay 1."""
+    from scipy.optimize import nnls
+
+    H = _helmert_matrix(Npix, prior, Ninv, robot_cols, counts)
+    K = len(H)
     q = np.asarray(quad, float)
     est = np.asarray(estimated, bool)
     f = np.ones(K)

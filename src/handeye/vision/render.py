@@ -121,6 +121,8 @@ class ImageDataset:
     setup: str
     intrinsics: Intrinsics
     target: Target
+    base_T_gripper_true: np.ndarray | None = None   # where the robot really was (robot error), else None
+    arms: tuple | None = None                        # (nominal, true) simulate.Arm of render_arm_dataset
 
 
 def visible_stations(
@@ -217,3 +219,57 @@ def write_dataset(ds: ImageDataset, directory, *, prefix: str = "img") -> dict:
     atomic_write(d / "truth.yaml", yaml.safe_dump(truth, sort_keys=False))
     return {"images": str(d / f"{prefix}_*.png"), "robot": str(d / "robot.csv"),
             "intrinsics": str(d / "intrinsics.yaml"), "truth": str(d / "truth.yaml")}
+
+
+def _in_view(target: Target, intr: Intrinsics, C: np.ndarray, margin_px: float) -> np.ndarray:
+    """Mask ``(N,)`` of the poses at which every target point is in front and inside the image."""
+    size = intr.size
+    P = np.einsum("nij,mj->nmi", C[:, :3, :3], target.points) + C[:, None, :3, 3]
+    uv = intr.project(P)
+    return (P[..., 2] > 0).all(1) & (uv[..., 0] > margin_px).all(1) & (uv[..., 1] > margin_px).all(1) \
+        & (uv[..., 0] < size[0] - margin_px).all(1) & (uv[..., 1] < size[1] - margin_px).all(1)
+
+
+def render_arm_dataset(
+    rng: np.random.Generator,
+    n: int,
+    target: Target,
+    intr: Intrinsics,
+    *,
+    setup: str = "eye_in_hand",
+    fill: tuple = (0.6, 1.0),
+    cone_deg: float = 35.0,
+    margin_px: float = 15.0,
+    arm_kw: dict | None = None,
+    **render_kw,
+) -> ImageDataset:
+    """Rendered images of stations recorded by an arm with kinematic error
+    (:func:`handeye.simulate.arm_stations`): ``base_T_gripper`` is what the robot reports,
+    ``base_T_gripper_true`` where it was; the images show the target from the true poses.
+    ``arm_kw`` goes to ``arm_stations`` (e.g. ``joint_offset_deg``, ``length_mm``, ``X``)."""
+    ext = np.asarray(target.extent, dtype=float)
+    centre = np.array([(ext[0] + ext[2]) / 2, (ext[1] + ext[3]) / 2, 0.0])
+    span = float(np.linalg.norm(np.ptp(target.points[:, :2], axis=0)))
+    f = float(np.mean(np.diag(intr.K)[:2]))
+    dist = (f * span / (fill[1] * min(intr.size)), f * span / (fill[0] * min(intr.size)))
+    centre_T_target = se3.make(np.eye(3), -centre)      # arm_stations look at their frame's origin
+    kw = dict(arm_kw or {})
+    G, Gt, C = [], [], []
+    st = None
+    for _ in range(20):
+        st = simulate.arm_stations(rng, 2 * (n - len(G)) + 2, setup=setup, distance=dist, cone_deg=cone_deg, **kw)
+        kw.update(X=st.X, Z=st.Z, arm=st.arm, arm_true=st.arm_true)
+        Ck = st.cam_T_target @ centre_T_target
+        ok = _in_view(target, intr, Ck, margin_px)
+        G += list(st.base_T_gripper[ok])
+        Gt += list(st.base_T_gripper_true[ok])
+        C += list(Ck[ok])
+        if len(G) >= n:
+            break
+    if len(G) < n:
+        raise ValueError(f"could not place {n} arm stations with the target {target.spec} in view")
+    C = np.stack(C[:n])
+    imgs = [render(target, intr, c, rng=rng, **render_kw) for c in C]
+    return ImageDataset(imgs, np.stack(G[:n]), C, st.X, st.Z @ centre_T_target, st.setup, intr, target,
+                        base_T_gripper_true=np.stack(Gt[:n]), arms=(st.arm, st.arm_true))
+

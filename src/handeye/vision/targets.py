@@ -23,6 +23,8 @@ A spec is ``KIND:FIELD:FIELD...``:
     one tag (FAMILY ``36h11``, ``25h9``, ``16h5``, ``36h10``; DICT e.g. ``4x4_50``, ``6x6_250``,
     ``original``) whose black square is SIZE metres; origin at the tag centre, corners in
     OpenCV's order (top-left, top-right, bottom-right, bottom-left); point id ``4 ID + k``.
+    Without the id (``apriltag:36h11:0.048``) the tag of that family seen in most images is
+    used (:meth:`Target.resolve`, which reports the ids it saw).
 ``aprilgrid:COLSxROWS:SIZE:GAP[:FAMILY[:FIRST_ID]]`` and ``arucogrid:COLSxROWS:SIZE:GAP[:DICT[:FIRST_ID]]``
     a grid of tags, tag ``(c, r)`` has id ``FIRST_ID + r COLS + c`` and its top-left corner at
     ``(c (SIZE + GAP), r (SIZE + GAP), 0)``; GAP is the white space between tags, metres.
@@ -297,7 +299,88 @@ class Target:
             self.params["_detector"] = cv2.aruco.ArucoDetector(_dictionary(self.params["dict"]), prm)
         return self.params["_detector"]
 
+    def markers_in_view(self, image) -> list:
+        """Ids of every marker of this target's dictionary in an image (sorted)."""
+        _, ids, _ = self._aruco_detector().detectMarkers(_gray(image))
+        return [] if ids is None else sorted(int(i) for i in ids.ravel())
+
+    def resolve(self, images) -> tuple["Target", str | None]:
+        """For a tag target given without an id: the target of the tag seen in most of the
+        ``images`` (grey arrays; None entries skipped), and a note naming the ids seen.
+        Other targets return themselves and None."""
+        if not self.params.get("any_id"):
+            return self, None
+        seen = [set(self.markers_in_view(g)) if g is not None else set() for g in images]
+        counts = {}
+        for ids in seen:
+            for i in ids:
+                counts[i] = counts.get(i, 0) + 1
+        fam = self.params["family"]
+        if not counts:
+            raise HandEyeError(f"target {self.spec}: no tag of {self.params['dict']} found in any of the "
+                               f"{len(images)} images (check the family / dictionary and the tag size)")
+        best = sorted(counts, key=lambda i: (-counts[i], i))[0]
+        t = parse_target(f"{self.params['kind']}:{fam}:{best}:{self.params['size']}")
+        others = ", ".join(f"{i} ({counts[i]} images)" for i in sorted(counts) if i != best)
+        note = (f"target {self.spec} names no tag id: using tag {best}, found in {counts[best]} of {len(images)} "
+                f"images" + (f"; other tags of that family seen: {others}" if others else "") +
+                f"; say {t.spec} to choose")
+        return t, note
+
+    def explain_miss(self, image) -> str:
+        """Why :meth:`detect` found nothing, in words: what was found instead."""
+        cv2 = _cv2()
+        gray = _gray(image)
+        if self.kind == "chessboard":
+            cols, rows = self.params["cols"], self.params["rows"]
+            inner = (f"chessboard sizes count inner corners: {cols}x{rows} inner corners is a board of "
+                     f"{cols + 1}x{rows + 1} squares")
+            flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+            # the usual mistakes: squares counted instead of inner corners, or one count off
+            for cc, rr in ((cols - 1, rows - 1), (cols + 1, rows + 1), (cols - 1, rows), (cols, rows - 1),
+                           (cols + 1, rows), (cols, rows + 1)):
+                if min(cc, rr) >= 2 and cv2.findChessboardCorners(gray, (cc, rr), flags=flags)[0]:
+                    return (f"target not found: {cc * rr} chessboard corners found, a board of {cc}x{rr} inner "
+                            f"corners, not the {cols}x{rows} of the spec ({inner}); use chessboard:{cc}x{rr}:SQUARE")
+            try:
+                ok, c, meta = cv2.findChessboardCornersSBWithMeta(gray, (3, 3), cv2.CALIB_CB_LARGER)
+            except cv2.error:
+                ok, c, meta = False, None, None
+            if not ok or c is None:
+                return f"target not found: no chessboard corners found ({inner})"
+            return (f"target not found: only a partial grid of about {len(c)} chessboard corners found, not the "
+                    f"{cols}x{rows} = {cols * rows} of the spec (is the whole board in view? {inner})")
+        if self.kind == "charuco":
+            _, mids, _ = cv2.aruco.ArucoDetector(_dictionary(self.params["dict"])).detectMarkers(gray)
+            n = 0 if mids is None else len(mids)
+            return (f"target not found: {n} markers of {self.params['dict']} found ({4 * n} marker corners); "
+                    f"the board needs at least {self.min_points} chessboard corners between its markers")
+        if self.kind in ("tag", "grid"):
+            ids = self.markers_in_view(gray)
+            want = self.params["marker_ids"]
+            if not ids:
+                return f"target not found: no marker of {self.params['dict']} found (0 corners)"
+            mine = [i for i in ids if i in set(want)]
+            if mine:
+                return (f"target not found: markers {', '.join(map(str, mine))} of the target were found but each "
+                        "appears more than once in the image, so their corners cannot be attributed")
+            return (f"target not found: {len(ids)} markers of {self.params['dict']} found ({4 * len(ids)} corners), "
+                    f"ids {', '.join(map(str, ids))}, none of the target's ids "
+                    f"{', '.join(map(str, want[:8]))}{' ...' if len(want) > 8 else ''}"
+                    + ("; leave the id out (e.g. " + ":".join(self.spec.split(":")[:2] + self.spec.split(":")[3:]) +
+                       ") to use the tag in view" if self.kind == "tag" else ""))
+        if self.kind in ("circles", "acircles"):
+            p = cv2.SimpleBlobDetector_Params()
+            p.minArea, p.maxArea = 8.0, 0.25 * gray.size
+            p.minConvexity, p.minInertiaRatio = 0.8, 0.05
+            blobs = cv2.SimpleBlobDetector_create(p).detect(gray)
+            return (f"target not found: {len(blobs)} circles found, the grid needs "
+                    f"{self.params['cols']}x{self.params['rows']} = {self.n_points}")
+        return "target not found"
+
     def _detect_markers(self, gray):
+        if self.params.get("any_id"):
+            raise HandEyeError(f"target {self.spec} names no tag id: resolve it first (Target.resolve)")
         corners, ids, _ = self._aruco_detector().detectMarkers(gray)
         if ids is None or len(ids) == 0:
             return None
@@ -435,8 +518,8 @@ def _length(token: str, what: str, spec: str) -> float:
     return v
 
 
-USAGE = ("chessboard:COLSxROWS:SQUARE, charuco:SQXxSQY:SQUARE:MARKER[:DICT], circles|acircles:COLSxROWS:SPACING, "
-         "apriltag:FAMILY:ID:SIZE, aruco:DICT:ID:SIZE, aprilgrid|arucogrid:COLSxROWS:SIZE:GAP[:DICT[:FIRST_ID]]")
+USAGE = ("chessboard:COLSxROWS:SQUARE (inner corners), charuco:SQXxSQY:SQUARE:MARKER[:DICT], "
+         "circles|acircles:COLSxROWS:SPACING, apriltag:FAMILY[:ID]:SIZE, aruco:DICT[:ID]:SIZE, aprilgrid|arucogrid:COLSxROWS:SIZE:GAP[:DICT[:FIRST_ID]]")
 
 
 def parse_target(spec: str) -> Target:
@@ -481,8 +564,13 @@ def parse_target(spec: str) -> Target:
     elif kind in ("apriltag", "aruco", "aprilgrid", "arucogrid"):
         family = kind.startswith("april")
         if kind in ("apriltag", "aruco"):
-            need(3, 3)
+            need(2, 3)
             dname = _dict_name(f[1], family)
+            if len(f) == 3 or f[2].lower() in ("any", "*"):
+                L = _length(f[-1], "tag size", spec)
+                return Target("tag", spec, np.zeros(0, int), np.zeros((0, 3)), (-L, -L, L, L), 4, False,
+                              {"dict": dname, "marker_ids": [], "bits_n": 0, "marker_bits": [], "any_id": True,
+                               "kind": kind, "family": f[1], "size": f[-1]})
             try:
                 mid = int(f[2])
             except ValueError:
