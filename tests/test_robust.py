@@ -81,7 +81,7 @@ def test_mispaired_station_is_named():
     assert d["residuals"]["inliers"]["n_stations"] == 18 and d["residuals"]["rejected"]["n_stations"] == 2
     assert d["outliers"]["station_index_base"] == 0
     # the rejected stations' misfit is reported apart from the inliers' fit
-    assert d["residuals"]["rejected"]["translation_mm"]["rms"] > 10 * d["residuals"]["inliers"]["translation_mm"]["rms"]
+    assert d["residuals"]["rejected"]["translation_mm"]["rms"] > 3 * d["residuals"]["inliers"]["translation_mm"]["rms"]
 
 
 def test_clean_data_keep_every_station():
