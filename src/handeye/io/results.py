@@ -80,6 +80,10 @@ def write_result(result, path, *, inputs: dict | None = None, extra: dict | None
 
 # ---- the schema of a result file ------------------------------------------------------------------
 
+#: The largest magnitude of any number in a result file (metres, degrees, millimetres...).
+MAX_NUMBER = 1e12
+
+
 class _Bad(Exception):
     def __init__(self, field: str, message: str):
         self.field, self.message = field, message
@@ -100,6 +104,8 @@ def _num(v, f: str, *, lo: float | None = None) -> float:
         raise _Bad(f, "number too large") from None
     if not math.isfinite(x):
         raise _Bad(f, f"{x} is not a finite number")
+    if abs(x) > MAX_NUMBER:
+        raise _Bad(f, f"{x:g} is implausibly large (a result file holds no number beyond {MAX_NUMBER:g})")
     if lo is not None and x < lo:
         raise _Bad(f, f"{x:g} is below {lo:g}")
     return x
@@ -141,7 +147,7 @@ def _nums(v, f: str, n: int | None = None, *, lo: float | None = None) -> list:
     if all(type(x) in (int, float) for x in v):        # fast path (bool is not int here)
         try:
             a = np.array(v, dtype=float)
-            if np.isfinite(a).all() and (lo is None or (a >= lo).all()):
+            if np.isfinite(a).all() and (np.abs(a) <= MAX_NUMBER).all() and (lo is None or (a >= lo).all()):
                 return v
         except OverflowError:
             pass
@@ -248,7 +254,7 @@ def _samples(v, n: int | None) -> dict:
                 a = np.array(r, dtype=float)
             except OverflowError:
                 a = None
-        if a is None or not np.isfinite(a).all():       # find and name the bad entry
+        if a is None or not (np.abs(a) <= MAX_NUMBER).all():       # find and name the bad entry
             for i, row in enumerate(r):
                 if not isinstance(row, list) or len(row) != 7:
                     raise _Bad(f"{f}[{i}]", "expected a row of 7 numbers x, y, z, qx, qy, qz, qw")
@@ -405,6 +411,9 @@ def _check_result(data) -> dict:
     for key in ("timesync", "doctor", "sensitivity", "plan", "conventions"):
         if key in data:
             _map(data[key], key)
+    for key in ("transform", "quaternion_order"):
+        if key in data.get("conventions", {}):
+            _str(data["conventions"][key], f"conventions.{key}", max_len=10_000)
     return out
 
 

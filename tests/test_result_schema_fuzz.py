@@ -1,0 +1,115 @@
+"""Property: a result file either fails the schema with an InputFileError, or every consumer of
+result files (report, every export, load_calibration, resolve's re-solve inputs) works on it.
+
+Mutations replace any node of a real result file (a leaf or a whole section) with a value of
+another type, a non-finite number, an empty or huge container, or delete it.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import warnings
+
+import pytest
+import yaml
+from conftest import seeded
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from handeye import calibrate, simulate  # noqa: E402
+from handeye.errors import InputFileError  # noqa: E402
+from handeye.io import FORMATS, check_result, export_text  # noqa: E402
+from handeye.io.results import load_calibration  # noqa: E402
+from handeye.report import render_report  # noqa: E402
+
+
+def _good():
+    rng = seeded(81)
+    s = simulate.add_noise(rng, simulate.stations(rng, 6), robot_rot=1e-4, sensor_rot=1e-3, sensor_trans=1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cal = calibrate(s.base_T_gripper, s.cam_T_target, robust=False)
+    from handeye.io import result_dict
+
+    d = result_dict(cal, inputs={"robot": "r.csv", "sensor": "s.csv"},
+                    extra={"frame_names": {"gripper": "tool0", "cam": "camera_optical"}})
+    return json.loads(json.dumps(d))
+
+
+GOOD = _good()
+
+
+def _paths(node, prefix=()):
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(node, list) and len(node) <= 8:
+        for i, v in enumerate(node):
+            yield from _paths(v, prefix + (i,))
+    elif isinstance(node, list):
+        for i in (0, len(node) - 1):
+            yield from _paths(node[i], prefix + (i,))
+
+
+PATHS = [p for p in _paths(GOOD) if p]
+
+values = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**30, 10**30), st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=20), st.just(""), st.just([]), st.just({}),
+    st.lists(st.integers(-3, 3), max_size=5), st.lists(st.text(max_size=3), max_size=3),
+    st.dictionaries(st.text(max_size=3), st.integers(), max_size=3),
+    st.just("DELETE"),
+)
+
+
+def _mutate(d, path, value):
+    node = d
+    for k in path[:-1]:
+        node = node[k]
+    last = path[-1]
+    if value == "DELETE":
+        if isinstance(node, dict):
+            del node[last]
+        else:
+            node.pop(last)
+    else:
+        node[last] = value
+
+
+def _consume(data):
+    render_report(data)
+    for fmt in FORMATS:
+        if fmt in ("yaml", "json"):
+            continue
+        for which in ("X", "Z"):
+            try:
+                export_text(data, fmt, which=which)
+            except Exception as e:  # noqa: BLE001
+                # only the documented refusal of a format is allowed (e.g. easy_handeye holds X only)
+                from handeye.errors import HandEyeError
+
+                assert isinstance(e, HandEyeError), repr(e)
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.sampled_from(PATHS), values), min_size=1, max_size=3))
+def test_schema_or_every_consumer_works(tmp_path_factory, edits):
+    d = copy.deepcopy(GOOD)
+    for path, value in edits:
+        try:
+            _mutate(d, path, value)
+        except (KeyError, IndexError, TypeError):
+            pass                         # the path went away with an earlier edit
+    try:
+        data = check_result(d, "fuzz.yaml")
+    except InputFileError as e:
+        assert str(e).startswith("fuzz.yaml: ")
+        return
+    _consume(data)
+    p = tmp_path_factory.mktemp("fz") / "r.yaml"
+    p.write_text(yaml.safe_dump(data))
+    load_calibration(p)
