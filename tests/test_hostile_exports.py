@@ -348,3 +348,36 @@ def test_xacro_real_expansion(tmp_path, cal):
 def test_error_is_a_handeye_error(cal):
     with pytest.raises(HandEyeError):
         exports_mod.export_text(result_dict(cal), "urdf", parent='a"/><evil x="')
+
+
+@pytest.mark.parametrize("name,text", [
+    ("x.urdf", "<?xml version='1.0'?><!DOCTYPE r [<!ENTITY a 'aaaaaaaaaa'><!ENTITY b '&a;&a;&a;&a;&a;'>]>"
+               "<robot>&b;</robot>"),
+    ("x.urdf", "<robot><joint><origin xyz='1 2' rpy='0 0 0'/></joint>"),
+    ("x.urdf", "<robot><origin xyz='a b c'/></robot>"),
+    ("x.xacro", "<robot><origin xyz='0 0 0'/><parent link='a'/><child link='b'/></robot>"),
+    ("x.sh", "exec ros2 run tf2_ros static_transform_publisher --x 1 --y 'unterminated\n"),
+    ("x.sh", "exec ros2 run tf2_ros static_transform_publisher --x nan\n"),
+    ("x.sh", "exec ros2 run tf2_ros static_transform_publisher --x nan --y 0 --z 0 --qx 0 --qy 0 --qz 0 --qw 1 "
+             "--frame-id a --child-frame-id b\n"),
+    ("x.sh", "exec ros2 run tf2_ros static_transform_publisher --x 0 --y 0 --z 0 --qx 0 --qy 0 --qz 0 --qw 0 "
+             "--frame-id a --child-frame-id b\n"),
+    ("x.launch.py", "arguments = [\n"),
+    ("x.launch.py", "Node(arguments=[__import__('os').system('touch pwned')])\n"),
+    ("x.txt", "# parent_frame: a\n# child_frame: b\n1 2 3\n"),
+    ("x.txt", "# parent_frame: a\n# child_frame: b\n" + "1 0 0 nan\n0 1 0 0\n0 0 1 0\n0 0 0 1\n"),
+    ("x.txt", "# parent_frame: a\n# child_frame: b\n" + "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n"),
+    ("x.opencv.yml", "parent_frame: a\nchild_frame: b\ntransform: !!opencv-matrix\n  data: [ 1, x ]\n"),
+])
+def test_read_export_refuses_broken_files(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    cwd = os.getcwd()
+    try:
+        os.chdir(tmp_path)
+        with pytest.raises(InputFileError) as e:
+            read_export(p)
+    finally:
+        os.chdir(cwd)
+    assert str(e.value).startswith(str(p))
+    assert not (tmp_path / "pwned").exists()

@@ -286,7 +286,11 @@ def _from_static_args(args: list, path) -> np.ndarray:
         q = np.array([float(kv[k]) for k in ("--qx", "--qy", "--qz", "--qw")])
     except (KeyError, ValueError) as e:
         raise InputFileError(path, f"static_transform_publisher arguments incomplete: {e}") from None
-    return se3.make(se3.matrix_from_quat(q / np.linalg.norm(q)), t), kv.get("--frame-id"), kv.get("--child-frame-id")
+    n = np.linalg.norm(q)
+    if not (np.isfinite(t).all() and np.isfinite(q).all() and abs(n - 1.0) < 1e-6):
+        raise InputFileError(path, f"static_transform_publisher arguments: translation {t} and quaternion {q} "
+                                   "must be finite with a unit quaternion")
+    return se3.make(se3.matrix_from_quat(q / n), t), kv.get("--frame-id"), kv.get("--child-frame-id")
 
 
 def read_export(path, fmt: str | None = None, *, which: str = "X") -> tuple[str, str, np.ndarray]:
@@ -295,7 +299,21 @@ def read_export(path, fmt: str | None = None, *, which: str = "X") -> tuple[str,
     if not path.is_file():
         raise InputFileError(path, "no such file")
     fmt = fmt or format_from_path(path)
-    text = path.read_text()
+    try:
+        p, c, T = _read_export(path, fmt, which)
+        return p, c, se3.check_poses(np.asarray(T, dtype=float), f"{p}_T_{c}")
+    except (InputFileError, OptionError):
+        raise
+    except HandEyeError as e:
+        raise InputFileError(path, str(e)) from None
+    except (ValueError, KeyError, TypeError, IndexError, StopIteration, SyntaxError, RecursionError) as e:
+        raise InputFileError(path, f"not a readable {fmt} export ({type(e).__name__}: {e})") from None
+
+
+def _read_export(path: Path, fmt: str, which: str):
+    from .poses import read_text
+
+    text = read_text(path)
     if fmt == "easy_handeye":
         from .easy_handeye import read_easy_handeye
 
@@ -305,10 +323,7 @@ def read_export(path, fmt: str | None = None, *, which: str = "X") -> tuple[str,
         from .results import read_result
 
         d = read_result(path)
-        names = d.get("frame_names") or {}
-        sec = d[which]
-        return (names.get(sec["parent_frame"], sec["parent_frame"]), names.get(sec["child_frame"], sec["child_frame"]),
-                np.array(sec["matrix"], dtype=float))
+        return (*frames_of(d, which), np.array(d[which]["matrix"], dtype=float))
     if fmt == "ros2-static":
         line = next((l for l in text.splitlines() if "static_transform_publisher" in l and not l.startswith("#")), None)
         if line is None:
@@ -325,7 +340,12 @@ def read_export(path, fmt: str | None = None, *, which: str = "X") -> tuple[str,
     if fmt in ("urdf", "xacro"):
         import xml.etree.ElementTree as ET
 
-        root = ET.fromstring(text)
+        if "<!DOCTYPE" in text or "<!ENTITY" in text:
+            raise InputFileError(path, "XML with a DOCTYPE or entities is refused (an export has neither)")
+        try:
+            root = ET.fromstring(text)
+        except ET.ParseError as e:
+            raise InputFileError(path, f"cannot parse XML: {e}") from None
         origin = next(root.iter("origin"), None)
         if origin is None:
             raise InputFileError(path, "no <origin> element")
