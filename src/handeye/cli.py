@@ -2,7 +2,8 @@
 
 Exit codes (docs/errors.md): 0 success, 1 the data or a file is bad (one line on stderr says
 what and where), 2 the command line is wrong, 70 internal error (a bug), 130 interrupted,
-141 output pipe closed.
+141 output pipe closed; 3 a result was computed but is implausible (written for
+diagnosis, exports withheld unless ``--force``).
 """
 
 from __future__ import annotations
@@ -134,6 +135,40 @@ def _add_calibrate(p) -> None:
     p.set_defaults(func=_run_calibrate)
 
 
+#: Exit status of an implausible result (written for diagnosis, exports withheld unless --force).
+EXIT_IMPLAUSIBLE = 3
+
+
+def _implausible(data: dict) -> list:
+    """The failed plausibility checks of a result dict (``diagnostics.implausible``)."""
+    diag = data.get("diagnostics") if isinstance(data, dict) else None
+    found = diag.get("implausible") if isinstance(diag, dict) else None
+    return [f for f in found if isinstance(f, dict)] if isinstance(found, list) else []
+
+
+def _gate_exports(data: dict, args) -> list:
+    """The exports to write: none for an implausible result unless ``--force``."""
+    exports = list(getattr(args, "export", []) or [])
+    return exports if getattr(args, "force", False) or not _implausible(data) else []
+
+
+def _implausible_exit(data: dict, args) -> int:
+    """Exit status 3 with a note on stderr for an implausible result, else 0."""
+    bad = _implausible(data)
+    if not bad:
+        return 0
+    what = "; ".join(f"{b.get('check')}: {b.get('reason')}" for b in bad)
+    if getattr(args, "export", None) and not getattr(args, "force", False):
+        held = f" The exports ({', '.join(args.export)}) were NOT written; pass --force to write them anyway."
+    elif getattr(args, "export", None):
+        held = " --force: the exports were written anyway."
+    else:
+        held = ""
+    print(f"handeye: implausible result (exit status {EXIT_IMPLAUSIBLE}): {what}. The result file and report, if "
+          f"asked for, are written for diagnosis.{held}", file=sys.stderr)
+    return EXIT_IMPLAUSIBLE
+
+
 def _add_camera_frame(g) -> None:
     g.add_argument("--camera-frame", metavar="NAME",
                    help="export X to this camera frame instead of the measured one (e.g. camera_link when the "
@@ -151,6 +186,9 @@ def _add_outputs(p) -> None:
     p.add_argument("--export", action="append", default=[], metavar="[FORMAT:]FILE",
                    help=f"export X (repeatable); FORMAT one of {', '.join(FORMATS)}, else from the file name "
                         "(.urdf, .xacro, .launch.py, .sh, .txt, .json, .yaml)")
+    p.add_argument("--force", action="store_true",
+                   help=f"write the exports even when the result is implausible (the exit status is still "
+                        f"{EXIT_IMPLAUSIBLE})")
 
 
 def _load_inputs(args):
@@ -200,7 +238,7 @@ def _run_calibrate(args) -> int:
         print(result.summary())
         for p in written:
             print(f"written: {p}")
-    return 0
+    return _implausible_exit(data, args)
 
 
 def _frame_names(args, extra: dict, setup: str) -> dict:
@@ -261,7 +299,7 @@ def _write_outputs(data: dict, args, tree=None, *, protect, source=None) -> list
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         written = write_outputs(data, output=args.output, report=getattr(args, "report", None),
-                                exports=getattr(args, "export", []), protect=protect, source=source, tf_tree=tree)
+                                exports=_gate_exports(data, args), protect=protect, source=source, tf_tree=tree)
     for w in caught:
         print(f"handeye: warning: {w.message}", file=sys.stderr)
     return written
@@ -309,7 +347,7 @@ def _run_calibrate_images(args) -> int:
             print(f"overlays written to {args.overlays}")
         for p in written:
             print(f"written: {p}")
-    return 0
+    return _implausible_exit(data, args)
 
 
 def _run_doctor(args) -> int:
@@ -350,6 +388,11 @@ def _run_export(args) -> int:
 
     data = read_result(args.result)
     fmt = args.format or format_from_path(args.output)
+    if _implausible(data) and not args.force:
+        bad = "; ".join(f"{b.get('check')}: {b.get('reason')}" for b in _implausible(data))
+        print(f"handeye: {args.result} holds an implausible result ({bad}); not exported (exit status "
+              f"{EXIT_IMPLAUSIBLE}); pass --force to export it anyway", file=sys.stderr)
+        return EXIT_IMPLAUSIBLE
     if args.camera_frame and args.which != "X":
         raise HandEyeError("--camera-frame applies to X (the camera is X's child frame), not to --which Z")
     args.export = [f"{fmt}:{args.output}"]
@@ -417,7 +460,7 @@ def _run_resolve(args) -> int:
         print(result.summary())
         for p in written:
             print(f"written: {p}")
-    return 0
+    return _implausible_exit(data, args)
 
 
 def _add_doctor(d) -> None:
@@ -449,6 +492,8 @@ def _add_export(e) -> None:
     _add_camera_frame(e)
     e.add_argument("--bag", metavar="BAG", help="the bag whose TF tree the export joins: the --camera-frame "
                    "transform is read from its /tf_static, and a frame that would get two parents is warned about")
+    e.add_argument("--force", action="store_true",
+                   help=f"export even an implausible result (one whose calibrate exit status was {EXIT_IMPLAUSIBLE})")
     e.set_defaults(func=_run_export)
 
 
