@@ -56,7 +56,8 @@ def test_doctor_cli(files, capsys):
     d, _, _ = files
     rc = main(["doctor", "--robot", str(d / "robot.csv"), "--sensor", str(d / "sensor_inv.csv"), "--setup", "eye-in-hand"])
     out = capsys.readouterr().out
-    assert rc == 0 and "your camera poses look like target_T_cam; pass --invert-sensor" in out
+    # a problem printed is a failed check: exit 1 (issue 12, item 5)
+    assert rc == 1 and out.startswith("PROBLEM: ") and "your camera poses look like target_T_cam; pass --invert-sensor" in out
     rc = main(["doctor", "--robot", str(d / "robot.csv"), "--sensor", str(d / "sensor_inv.csv"), "--setup", "eye-in-hand",
                "--invert-sensor"])
     assert rc == 0 and capsys.readouterr().out.startswith("OK: the data agree")

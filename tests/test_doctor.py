@@ -91,3 +91,65 @@ def test_outliers_are_pointed_to_robust_mode():
     assert "--robust" in text and "outliers" in text
     clean = diagnose(st.base_T_gripper, st.cam_T_target, setup="eye_in_hand").text()
     assert "--robust" not in clean
+
+
+# ---- exit status, no "OK:" before a problem, mispairing named (issue 12, item 5) -------------
+
+def _cases():
+    G, C = _data("eye_in_hand")
+    Gmm = G.copy()
+    Gmm[:, :3, 3] *= 1000.0
+    perm = np.roll(np.arange(len(C)), 5)[::-1]
+    return {
+        "inverted sensor": (G, se3.inv(C)),
+        "inverted robot": (se3.inv(G), C),
+        "robot in mm": (Gmm, C),
+        "mispaired": (G, C[perm]),
+        "swapped files": (C, G),
+    }
+
+
+@pytest.mark.parametrize("case", list(_cases()))
+def test_a_problem_is_never_prefixed_ok(case, tmp_path, capsys):
+    from handeye.cli import main
+    from test_cli import write_csv
+
+    G, C = _cases()[case]
+    rep = diagnose(G, C, setup="eye_in_hand")
+    assert not rep.ok and rep.text().startswith("PROBLEM: ") and "OK:" not in rep.text(), rep.text()
+    code = main(["doctor", "--robot", str(write_csv(tmp_path / "r.csv", G)), "--sensor",
+                 str(write_csv(tmp_path / "s.csv", C)), "--setup", "eye-in-hand"])
+    out = capsys.readouterr().out
+    assert code == 1 and out.startswith("PROBLEM: ") and "OK:" not in out
+
+
+def test_correct_data_exit_zero(tmp_path, capsys):
+    from handeye.cli import main
+    from test_cli import write_csv
+
+    G, C = _data("eye_in_hand")
+    code = main(["doctor", "--robot", str(write_csv(tmp_path / "r.csv", G)), "--sensor",
+                 str(write_csv(tmp_path / "s.csv", C)), "--setup", "eye-in-hand"])
+    out = capsys.readouterr().out
+    assert code == 0 and out.startswith("OK: the data agree") and "PROBLEM" not in out
+
+
+def test_mispairing_is_named_not_a_scale_problem():
+    """Before: 'OK: robot and sensor translations disagree in scale' for shuffled stations."""
+    G, C = _data("eye_in_hand")
+    rep = diagnose(G, C[np.random.default_rng(0).permutation(len(C))], setup="eye_in_hand")
+    assert rep.mispaired and not rep.ok
+    assert rep.findings[0].startswith("the robot and sensor poses are mispaired")
+    assert not any("disagree in scale" in f or "agree with the conventions" in f for f in rep.findings)
+
+
+@pytest.mark.parametrize("shift", [1, -2])
+def test_shifted_station_lists_are_named(shift):
+    """One image missing at the start of a list: the pairing shift is found and said."""
+    G, C = _data("eye_in_hand")
+    # shift > 0: the sensor list lost its first poses; shift < 0: the robot list did
+    G2, C2 = (G[:len(G) - shift], C[shift:]) if shift > 0 else (G[-shift:], C[:len(C) + shift])
+    rep = diagnose(G2, C2, setup="eye_in_hand")
+    assert rep.mispaired and rep.pairing_shift == shift, rep.text()
+    assert f"robot station k{shift:+d}" in rep.findings[0]
+    assert f"start of the {'sensor' if shift > 0 else 'robot'} list" in rep.findings[0]

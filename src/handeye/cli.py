@@ -238,7 +238,7 @@ def _run_doctor(args) -> int:
     rep = diagnose(G, C, setup=args.setup.replace("-", "_"), inverted_robot=args.invert_robot,
                    inverted_sensor=args.invert_sensor)
     print(rep.text())
-    return 0
+    return 0 if rep.ok else 1          # a problem printed is a failed check
 
 
 def _run_report(args) -> int:
@@ -302,6 +302,7 @@ def _run_resolve(args) -> int:
         if len(r.poses) != len(s.poses):
             raise HandEyeError(f"{args.add_robot} has {len(r.poses)} poses but {args.add_sensor} has {len(s.poses)}")
         G, C = np.concatenate([G, r.poses]), np.concatenate([C, s.poses])
+        _refuse_repeated_stations(G, C, len(cal.base_T_gripper), args)
         inputs["added_robot"], inputs["added_sensor"] = args.add_robot, args.add_sensor
     options = _estimation(args)
     with warnings.catch_warnings():
@@ -317,6 +318,25 @@ def _run_resolve(args) -> int:
         for p in written:
             print(f"written: {p}")
     return 0
+
+
+def _refuse_repeated_stations(G, C, n_old: int, args) -> None:
+    """``resolve --add-*``: added stations that repeat stored (or other added) ones are refused:
+    counted twice they shrink the uncertainty without adding information."""
+    from .diagnostics import DUPLICATE_TOL, duplicate_stations
+
+    dup = duplicate_stations(G, C)
+    dup = dup[dup[:, 0] >= n_old]
+    if len(dup):
+        def where(k):
+            return f"station {k + 1} of {args.result}" if k < n_old else f"added station {k - n_old + 1}"
+
+        listed = "; ".join(f"added station {r - n_old + 1} = {where(f)}" for r, f in dup[:5])
+        raise HandEyeError(
+            f"{len(dup)} of the {len(G) - n_old} stations in {args.add_robot} / {args.add_sensor} repeat stations "
+            f"already there (robot and sensor poses within {DUPLICATE_TOL:g}; {listed}"
+            f"{'; ...' if len(dup) > 5 else ''}): counted twice they would make the uncertainty too small "
+            "without adding information. Add only new stations (were these files added before?)")
 
 
 def _add_doctor(d) -> None:

@@ -356,6 +356,8 @@ def calibrate(
     poor = _poor_fit(rot_res[inl], trans_res[inl], Cs[inl])
     if poor:
         messages.append(poor)
+    # swapped files, duplicated stations, single outlier stations (fits that hide a mistake)
+    messages += diagnostics.station_warnings(G, Cs, X, setup, inliers=inl if robust else None)
     rf = fit["rf"]
     if rf is not None:
         extra.update(covariance=rf.covariance, covariance_Z=rf.covariance_Z, noise=rf.noise,

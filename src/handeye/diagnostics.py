@@ -182,3 +182,184 @@ def sigma_min_G(A: np.ndarray, B: np.ndarray, R_X: np.ndarray) -> float:
     G = se3.skew(kA + kB)
     lam = np.linalg.eigvalsh(np.einsum("mki,mkj->ij", G, G))
     return float(np.sqrt(max(lam[0], 0.0) / keep.sum()))
+
+
+# ---- station-level checks of a solved calibration: plausible mistakes that still fit ----------
+# (swapped robot and sensor files, stations counted twice, a single outlier station; issue 11)
+
+#: The target counts as in the camera's view when the ``cam_T_target`` translation is within
+#: this angle (degrees) of the optical (+z) axis (also the doctor's cue).
+VIEW_HALF_ANGLE_DEG = 35.0
+#: Stations whose robot and sensor poses agree to this (metres, and rotation-matrix entries)
+#: count as the same station recorded twice.
+DUPLICATE_TOL = 1e-6
+#: A station is an outlier when its residual, predicted by X and Z fitted to the other stations,
+#: exceeds this many times the median of the others' leave-one-out residuals (rotation;
+#: translation), and the floors below.  Measured on 1500 clean data sets (8 to 40 stations,
+#: isotropic or depth-dominated sensor noise, both setups): the largest ratio was 3.6 for
+#: rotation and 12.2 for translation (its tail is heavier: the lever arms, hence the noise,
+#: differ from station to station), with tails falling by a decade per 0.2 and per 4.4.
+STATION_OUTLIER_FACTOR_ROT, STATION_OUTLIER_FACTOR_TRANS = 8.0, 25.0
+#: Residuals below these (degrees, millimetres) are never called outliers, whatever the ratio.
+STATION_OUTLIER_MIN_DEG, STATION_OUTLIER_MIN_MM = 0.1, 1.0
+#: Above this many stations the leverage of one station (about 6 / N) is negligible and the
+#: leave-one-out correction is skipped.
+LOO_MAX_STATIONS = 5000
+#: The outlier check needs this many stations (the median of fewer is too unsteady a scale).
+STATION_OUTLIER_MIN_STATIONS = 8
+
+
+def in_view_fraction(cam_T_target: np.ndarray) -> float:
+    """Fraction of poses whose translation lies within :data:`VIEW_HALF_ANGLE_DEG` of +z."""
+    t = np.asarray(cam_T_target)[:, :3, 3]
+    n = np.linalg.norm(t, axis=1)
+    cosang = np.where(n > 0, t[:, 2] / np.where(n > 0, n, 1.0), -1.0)
+    return float(np.mean(cosang >= np.cos(np.radians(VIEW_HALF_ANGLE_DEG))))
+
+
+def duplicate_stations(G: np.ndarray, C: np.ndarray, tol: float = DUPLICATE_TOL) -> np.ndarray:
+    """Stations that repeat an earlier one: ``(K, 2)`` index pairs ``(repeat, first)``.
+
+    Robot and sensor poses both agree to ``tol`` (rounded on a grid of ``tol``).  The rounded
+    rows are hashed to one integer, sorted (O(N log N)), and hash matches verified on the rows.
+    """
+    n = len(G)
+    keys = np.round(np.concatenate([G[:, :3, :].reshape(n, 12), C[:, :3, :].reshape(n, 12)], axis=1) / tol)
+    keys = np.clip(keys, -2.0**62, 2.0**62).astype(np.int64)
+    weights = np.random.default_rng(12345).integers(1, 2**62, size=24, dtype=np.int64) | 1
+    with np.errstate(over="ignore"):
+        h = (keys * weights).sum(axis=1)                  # wraps around: a hash of the row
+    order = np.argsort(h, kind="stable")
+    hs = h[order]
+    starts = np.r_[True, hs[1:] != hs[:-1]]
+    first = order[np.maximum.accumulate(np.where(starts, np.arange(n), 0))]   # first index of each run
+    repeat = order[~starts]
+    first = first[~starts]
+    same = (keys[repeat] == keys[first]).all(axis=1)       # a hash collision is not a repeat
+    out = np.stack([repeat[same], first[same]], axis=1)
+    return out[np.argsort(out[:, 0], kind="stable")]
+
+
+def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int = 4):
+    """Unweighted least-squares X and Z of ``Gs_i X C_i = Z`` with leave-one-out residuals.
+
+    Rotations by alternating chordal means from X; then ``t_Zi = R_Gi t_X + R_Gi R_X t_Ci + t_Gi``
+    against ``t_Z``, linear in ``(t_X, t_Z)``.  Near the solution both residuals are linear in the
+    parameters (rotation: ``omega_i + R_Ci^T a - b`` for ``R_X Exp(a)``, ``R_Z Exp(b)``), so the
+    leave-one-out residuals follow exactly from the hat matrix, ``(I - H_ii)^-1 r_i`` (the PRESS
+    identity of linear least squares), for every station at once.
+
+    Returns X, Z, and the leave-one-out residuals (rotation deg, translation mm) per station
+    (beyond :data:`LOO_MAX_STATIONS` stations, whose leverages are negligible, the residuals).
+    """
+    RG, RC = Gs[:, :3, :3], C[:, :3, :3]
+    # sum_i RG_i RX RC_i = K vec(RX) and sum_i RG_i^T RZ RC_i^T = K^T vec(RZ) (row-major vec,
+    # K = sum_i RG_i (x) RC_i^T): every iteration costs a 9x9 product, not N matrix products
+    K = np.einsum("nij,nlk->ikjl", RG, RC).reshape(9, 9)
+
+    def project(M):
+        U, _, Vt = np.linalg.svd(M.reshape(3, 3))
+        return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+
+    RX = X[:3, :3]
+    for _ in range(iterations):
+        RZ = project(K @ RX.ravel())
+        RX = project(K.T @ RZ.ravel())
+    RZ = project(K @ RX.ravel())
+    eye = np.broadcast_to(np.eye(3), RG.shape)
+    RGX = RG @ RX
+    omega = se3.log_so3(RZ.T @ RGX @ RC)
+    # Jacobians (N, 3, 6): rotation [R_C^T, -I], translation [R_G, -I]
+    Jt = np.concatenate([RG, -eye], axis=2)
+    c = np.einsum("nij,nj->ni", RGX, C[:, :3, 3]) + Gs[:, :3, 3]
+    theta = -np.linalg.lstsq(np.einsum("nki,nkj->ij", Jt, Jt), np.einsum("nki,nk->i", Jt, c), rcond=None)[0]
+    e = np.einsum("nij,j->ni", Jt, theta) + c
+
+    def loo(J, r):
+        if len(r) > LOO_MAX_STATIONS:
+            return np.linalg.norm(r, axis=-1)
+        H = J @ np.linalg.pinv(np.einsum("nki,nkj->ij", J, J)) @ np.swapaxes(J, -1, -2)   # (N, 3, 3)
+        return np.linalg.norm(np.einsum("nij,nj->ni", np.linalg.pinv(np.eye(3) - H), r), axis=-1)
+
+    rot = np.degrees(loo(None if len(omega) > LOO_MAX_STATIONS else
+                         np.concatenate([np.swapaxes(RC, -1, -2), -eye], axis=2), omega))
+    trans = 1e3 * loo(Jt, e)
+    return se3.make(RX, theta[:3]), se3.make(RZ, theta[3:]), rot, trans
+
+
+def _outlier_stations(Gs: np.ndarray, C: np.ndarray, X: np.ndarray):
+    """Indices of outlier stations, their prediction errors (deg, mm) and the others' median
+    leave-one-out residuals.
+
+    Candidates are the stations whose leave-one-out residual is 3 times the median; X and Z are
+    refitted without them (an outlier pulls X and so spreads its error over every station) and
+    each candidate's prediction error is compared with the others' leave-one-out residuals.
+    """
+    n = len(Gs)
+    _, _, rot, trans = _fit_absolute(Gs, C, X)
+    score = np.maximum(rot / max(np.median(rot), 1e-300), trans / max(np.median(trans), 1e-300))
+    cand = np.flatnonzero(score > 3.0)
+    if len(cand) > max(1, n // 4):                        # the worst quarter at most
+        cand = cand[np.argpartition(-score[cand], max(1, n // 4) - 1)[:max(1, n // 4)]]
+    if not len(cand):
+        return np.array([], int), rot, trans, float(np.median(rot)), float(np.median(trans))
+    rest = np.ones(n, bool)
+    rest[cand] = False
+    X2, Z2, rot_rest, trans_rest = _fit_absolute(Gs[rest], C[rest], X)
+    rot, trans = se3.pose_error(Gs @ X2 @ C, Z2[None])
+    mr, mt = float(np.median(rot_rest)), float(np.median(trans_rest))
+    bad = ((rot[cand] > STATION_OUTLIER_FACTOR_ROT * mr) & (rot[cand] > STATION_OUTLIER_MIN_DEG)) | \
+          ((trans[cand] > STATION_OUTLIER_FACTOR_TRANS * mt) & (trans[cand] > STATION_OUTLIER_MIN_MM))
+    return np.sort(cand[bad]), rot, trans, mr, mt
+
+
+def _station_list(idx) -> str:
+    idx = [int(i) + 1 for i in idx]
+    return ", ".join(map(str, idx[:10])) + (f" and {len(idx) - 10} more" if len(idx) > 10 else "")
+
+
+def station_warnings(G: np.ndarray, C: np.ndarray, X: np.ndarray, setup: str, inliers=None) -> list[str]:
+    """Warnings about mistakes that a good fit hides, for validated stations and the solved X.
+
+    * robot and sensor files swapped: such data fit as exactly as the right ones (with
+      ``X' = inv(Z)``, ``Z' = inv(X)`` eye-in-hand), but the "sensor" poses do not put the target
+      in front of the camera while the "robot" poses do;
+    * stations recorded or added twice (:func:`duplicate_stations`): the uncertainty shrinks by
+      sqrt(2) per doubling for no new information;
+    * single outlier stations: a leave-one-out residual far above the median (the RMS warning
+      of a poor fit misses one bad station among many good ones).
+
+    Stations are numbered from 1 in the order given.  ``inliers`` (bool mask) restricts the
+    outlier check to the stations kept by the robust mode.
+    """
+    out = []
+    n = len(G)
+    view_c, view_g = in_view_fraction(C), in_view_fraction(G)
+    if view_c < 0.5 and view_g >= 0.8:
+        out.append(
+            f"the sensor poses do not look like cam_T_target (only {100 * view_c:.0f}% put the target within "
+            f"{VIEW_HALF_ANGLE_DEG:g} deg of the camera's optical axis) but the robot poses do ({100 * view_g:.0f}%): "
+            "are the robot and sensor files swapped? Swapped files fit as exactly as the right ones, with X "
+            "replaced by inv(Z); 'handeye doctor' tells them apart")
+    dup = duplicate_stations(G, C)
+    if len(dup):
+        pairs = ", ".join(f"{r + 1} = {f + 1}" for r, f in dup[:8]) + (f", ... ({len(dup)} in all)" if len(dup) > 8 else "")
+        out.append(
+            f"{len(dup)} of {n} stations repeat an earlier station exactly (robot and sensor poses within "
+            f"{DUPLICATE_TOL:g}; stations numbered from 1: {pairs}): the same data counted twice make the "
+            "uncertainty too small (by sqrt(2) when every station is doubled) without adding information; "
+            "remove the repeats (were the same files added twice?)")
+    keep = np.flatnonzero(np.ones(n, bool) if inliers is None else np.asarray(inliers, bool))
+    if len(keep) >= STATION_OUTLIER_MIN_STATIONS:
+        Gs = G if setup == "eye_in_hand" else se3.inv(G)
+        bad, rot, trans, mr, mt = _outlier_stations(Gs[keep], C[keep], X)
+        if len(bad):
+            one = len(bad) == 1
+            detail = "; ".join(f"station {keep[k] + 1}: {rot[k]:.3g} deg / {trans[k]:.3g} mm" for k in bad[:5])
+            out.append(
+                f"{'station' if one else 'stations'} {_station_list(keep[bad])} (numbered from 1) "
+                f"{'fits' if one else 'fit'} far worse than the others ({detail}, with X and Z fitted to the "
+                f"others, whose median is {mr:.3g} deg / {mt:.3g} mm): probably {'an outlier' if one else 'outliers'} "
+                "(a wrong robot pose, a flipped or misdetected target); calibrate with robust=True (--robust) "
+                f"or remove {'it' if one else 'them'}")
+    return out
