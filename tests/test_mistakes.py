@@ -52,13 +52,16 @@ def run(capsys, *argv):
 # ---- robot and sensor files swapped ------------------------------------------------------------
 
 def test_swapped_files_calibrate_warns(tmp_path, capsys):
-    """The swapped example fits exactly (X' = inv(Z)); the result now says the files look swapped."""
+    """The swapped example fits exactly (X' = inv(Z)); it exited 0 without a word.  Now the result
+    says the files look swapped and is implausible (exit 3, exports withheld)."""
     out = tmp_path / "r.yaml"
     code, text, err = run(capsys, "calibrate", "--robot", EXAMPLE / "sensor.csv", "--sensor", EXAMPLE / "robot.csv",
-                          "--setup", "eye-in-hand", "-o", out)
-    assert code == 0, err
-    warned = yaml.safe_load(out.read_text())["warnings"]
-    assert any("swapped" in w for w in warned), warned
+                          "--setup", "eye-in-hand", "-o", out, "--export", tmp_path / "x.urdf")
+    assert code == 3, err
+    data = yaml.safe_load(out.read_text())
+    assert any("swapped" in w for w in data["warnings"]), data["warnings"]
+    assert any(c["check"] == "swapped_files" for c in data["diagnostics"]["implausible"])
+    assert not (tmp_path / "x.urdf").exists()
     assert "WARNING: the sensor poses do not look like cam_T_target" in text
     # the right files: no such warning
     code, text, _ = run(capsys, "calibrate", "--robot", EXAMPLE / "robot.csv", "--sensor", EXAMPLE / "sensor.csv",
@@ -146,6 +149,8 @@ def test_duplicated_stations_warn_in_calibrate():
     assert not any("repeat" in w for w in one.warnings)
     msg = [w for w in two.warnings if "repeat an earlier station" in w]
     assert msg and "12 of 24 stations" in msg[0] and "13 = 1" in msg[0]
+    assert [c["check"] for c in two.diagnostics.implausible] == ["repeated_stations"]
+    assert not one.diagnostics.implausible
 
 
 def test_resolve_refuses_stations_added_twice(tmp_path, capsys):

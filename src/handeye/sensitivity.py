@@ -31,8 +31,8 @@ uses) costs ``N (N - 1) / 2`` motions per trial: 190 for 20 stations, 1.9 millio
 10,000 trials.  The default here is therefore the calibration's own pairing (so the study
 describes the calibration the user will run), and ``pairing="strided"`` (``4 N`` motions,
 linear cost) is the fast choice for large studies; ``docs/sensitivity.md`` compares their
-accuracy.  The pairs are formed once, from the noise-free stations in canonical order, and
-used for every trial.
+accuracy.  The pairs are formed once, in the given station order (as :func:`handeye.calibrate`
+forms them), and used for every trial.
 
 First-order prediction (:func:`predict`): the Jacobian of the whole pipeline (noisy poses ->
 motions -> solver -> X) with respect to the 12 N noise coordinates is taken by central
@@ -187,9 +187,9 @@ def ideal_stations(base_T_gripper, X, Z, setup: str = "eye_in_hand") -> tuple[np
 
 
 def station_pairs(G: np.ndarray, C: np.ndarray, pairing: str) -> np.ndarray:
-    """Pairs ``(M, 2)`` of :func:`handeye.motions.station_pairs` in the canonical order of the
-    noise-free stations (the same for every trial)."""
-    return motions.station_pairs(len(G), pairing, order=motions.canonical_order(G, C))
+    """Pairs ``(M, 2)`` of :func:`handeye.motions.station_pairs` in the given station order, as
+    :func:`handeye.calibrate` forms them (the same for every trial)."""
+    return motions.station_pairs(len(G), pairing)
 
 
 def batched_motions(G: np.ndarray, C: np.ndarray, pairs: np.ndarray, setup: str) -> tuple[np.ndarray, np.ndarray]:
@@ -269,6 +269,17 @@ def _stats(v: np.ndarray, percentiles=PERCENTILES) -> dict:
     for p in percentiles:
         out[f"p{p:g}"] = float(np.percentile(v, p))
     return out
+
+
+#: Bins of the error histograms written with a sensitivity study (for the report's plots).
+HISTOGRAM_BINS = 30
+
+
+def _histogram(v: np.ndarray, bins: int = HISTOGRAM_BINS) -> dict:
+    """Counts of ``v`` in ``bins`` equal bins from 0 to its maximum (errors are >= 0)."""
+    top = float(np.max(v)) if len(v) and np.max(v) > 0 else 1.0
+    counts, edges = np.histogram(v, bins=bins, range=(0.0, top))
+    return {"edges": edges.tolist(), "counts": counts.tolist()}
 
 
 @dataclass
@@ -385,6 +396,7 @@ class SensitivityResult:
                                 f"per axis in the {fp} frame (parent frame of X)",
             "rotation_deg": _stats(self.rot_deg),
             "translation_mm": _stats(self.trans_mm),
+            "histogram": {"rotation_deg": _histogram(self.rot_deg), "translation_mm": _histogram(self.trans_mm)},
             "per_axis": {
                 "rotation_deg": {a: {"std": float(self.rot_axis_deg[:, k].std()),
                                      "median_abs": float(np.median(np.abs(self.rot_axis_deg[:, k]))),
@@ -791,16 +803,25 @@ class Sweep:
         return "\n".join(lines)
 
     def plot(self, path) -> None:
-        """Save a two-panel plot (rotation, translation error) as PNG or SVG (by extension).
+        """Save a two-panel plot (rotation, translation error) as PNG or SVG (by extension),
+        atomically (:func:`handeye.io.atomic_write`).
 
         Needs matplotlib (``pip install handeye[plot]``); imported only here.
         """
         from pathlib import Path
 
+        from .io.atomic import atomic_write
+
         path = Path(path)
         fmt = path.suffix.lower().lstrip(".")
         if fmt not in ("png", "svg"):
             raise HandEyeError(f"{path}: plot files must end in .png or .svg")
+        atomic_write(path, self.plot_bytes(fmt))
+
+    def plot_bytes(self, fmt: str = "png") -> bytes:
+        """The plot of :meth:`plot` as PNG or SVG bytes (to write with other outputs at once)."""
+        if fmt not in ("png", "svg"):
+            raise HandEyeError(f"plot format {fmt!r}: use png or svg")
         try:
             import matplotlib
 
@@ -827,31 +848,7 @@ class Sweep:
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=90)
         plt.close(fig)
-        _atomic_bytes(path, buf.getvalue())
-
-
-def _atomic_bytes(path, data: bytes) -> None:
-    """Binary sibling of :func:`handeye.io.atomic_write` (temporary file, then rename)."""
-    import os
-    import tempfile
-    from pathlib import Path
-
-    path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise HandEyeError(f"{path}: output directory {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a plot is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        return buf.getvalue()
 
 
 def sweep(
