@@ -114,11 +114,11 @@ def _add_calibrate(p) -> None:
                    help="how stations are paired into motions (default auto: all pairs up to 100 stations)")
     _add_estimation(p)
     v = p.add_argument_group("image input (instead of --sensor; needs handeye[vision])")
-    v.add_argument("--images", metavar="GLOB", help="images of a target, one per robot pose in sorted file-name "
-                   "order, e.g. 'shots/*.png'")
+    v.add_argument("--images", metavar="GLOB", help="images of a target, one per robot pose in natural file-name "
+                   "order (image-9 before image-10; the order used is printed), e.g. 'shots/*.png'")
     v.add_argument("--target", metavar="SPEC", help="calibration target, e.g. chessboard:9x6:0.0236 "
                    "(inner corners, square m), charuco:8x6:0.03:0.022[:DICT], acircles:4x11:0.02, "
-                   "apriltag:36h11:ID:SIZE, aprilgrid:6x6:0.04:0.012")
+                   "apriltag:36h11[:ID]:SIZE (no ID: the tag in view), aprilgrid:6x6:0.04:0.012")
     v.add_argument("--intrinsics", metavar="FILE|SPEC", help="OpenCV YAML/JSON or ROS camera_info file, or "
                    "fx,fy,cx,cy[,k1,k2,p1,p2,k3]; default: calibrate them from the images")
     v.add_argument("--refine-intrinsics", action="store_true", help="refine the intrinsics jointly with X and Z")
@@ -316,14 +316,25 @@ def _run_calibrate_images(args) -> int:
     if not args.target:
         raise UsageError("--images needs --target SPEC, e.g. --target chessboard:9x6:0.0236")
     pose_level = [flag for flag, on in (("--no-refine", args.no_refine), ("--robust", args.robust),
-                                        ("--robot-noise", args.robot_noise), ("--sensor-noise", args.sensor_noise),
+                                        ("--sensor-noise", args.sensor_noise),
                                         ("--estimate-scale", args.estimate_scale), ("--loss", args.loss != "linear"),
                                         ("--noise", args.noise != "auto")) if on]
     if pose_level:
         raise UsageError(f"{', '.join(pose_level)} apply to pose inputs, not to --images: images are refined on "
-                           "their pixels (pixel noise estimated from the fit) and bad images are rejected by the "
-                           "image quality checks")
+                         "their pixels (pixel noise and robot pose error estimated from the fit; give a known "
+                         "robot error with --robot-noise) and bad images are rejected by the image quality checks")
     from .vision.pipeline import calibrate_images
+
+    robot_noise = "estimate"
+    if args.robot_noise:
+        import math
+
+        rot_deg, trans_mm = args.robot_noise
+        if not (math.isfinite(rot_deg) and math.isfinite(trans_mm)) or rot_deg < 0 or trans_mm < 0:
+            raise UsageError(f"--robot-noise {rot_deg:g} {trans_mm:g}: sigmas must be finite and not negative")
+        if (rot_deg == 0) != (trans_mm == 0):
+            raise UsageError("--robot-noise with --images: give both sigmas > 0, or both 0 (robot poses exact)")
+        robot_noise = {"robot_rot": math.radians(rot_deg), "robot_trans": trans_mm * 1e-3}
 
     robot = read_stations(args.robot, units=args.robot_units or args.units, name="base_T_gripper",
                           orthonormalize=args.orthonormalize)
@@ -335,7 +346,8 @@ def _run_calibrate_images(args) -> int:
         warnings.simplefilter("ignore")
         result = calibrate_images(robot, args.images, args.target, args.intrinsics,
                                   setup=args.setup.replace("-", "_"), method=args.method, pairing=args.pairing,
-                                  refine_intrinsics=args.refine_intrinsics, overlays=args.overlays)
+                                  refine_intrinsics=args.refine_intrinsics, robot_noise=robot_noise,
+                                  overlays=args.overlays)
     inputs = {"robot": args.robot, "images": args.images,
               "intrinsics": args.intrinsics or "calibrated from the images"}
     data = result_dict(result, inputs=inputs, extra=_frame_names(args, {}, args.setup.replace("-", "_")))
@@ -358,7 +370,7 @@ def _run_doctor(args) -> int:
     rep = diagnose(G, C, setup=args.setup.replace("-", "_"), inverted_robot=args.invert_robot,
                    inverted_sensor=args.invert_sensor)
     print(rep.text())
-    return 0
+    return 0 if rep.ok else 1          # a problem printed is a failed check
 
 
 def _run_report(args) -> int:
@@ -445,6 +457,7 @@ def _run_resolve(args) -> int:
         if len(r.poses) != len(s.poses):
             raise HandEyeError(f"{args.add_robot} has {len(r.poses)} poses but {args.add_sensor} has {len(s.poses)}")
         G, C = np.concatenate([G, r.poses]), np.concatenate([C, s.poses])
+        _refuse_repeated_stations(G, C, len(cal.base_T_gripper), args)
         inputs["added_robot"], inputs["added_sensor"] = args.add_robot, args.add_sensor
     options = _estimation(args)
     with warnings.catch_warnings():
@@ -461,6 +474,25 @@ def _run_resolve(args) -> int:
         for p in written:
             print(f"written: {p}")
     return _implausible_exit(data, args)
+
+
+def _refuse_repeated_stations(G, C, n_old: int, args) -> None:
+    """``resolve --add-*``: added stations that repeat stored (or other added) ones are refused:
+    counted twice they shrink the uncertainty without adding information."""
+    from .diagnostics import DUPLICATE_TOL, duplicate_stations
+
+    dup = duplicate_stations(G, C)
+    dup = dup[dup[:, 0] >= n_old]
+    if len(dup):
+        def where(k):
+            return f"station {k + 1} of {args.result}" if k < n_old else f"added station {k - n_old + 1}"
+
+        listed = "; ".join(f"added station {r - n_old + 1} = {where(f)}" for r, f in dup[:5])
+        raise HandEyeError(
+            f"{len(dup)} of the {len(G) - n_old} stations in {args.add_robot} / {args.add_sensor} repeat stations "
+            f"already there (robot and sensor poses within {DUPLICATE_TOL:g}; {listed}"
+            f"{'; ...' if len(dup) > 5 else ''}): counted twice they would make the uncertainty too small "
+            "without adding information. Add only new stations (were these files added before?)")
 
 
 def _add_doctor(d) -> None:
