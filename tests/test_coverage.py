@@ -149,7 +149,7 @@ def test_summary_reports_noise_levels_and_few_dof():
     ns = simulate.add_pnp_noise(rng, st, sensor_rot=np.radians(0.05), sensor_trans=2e-4)
     cal = handeye.calibrate(ns.base_T_gripper, ns.cam_T_target)
     text = cal.summary()
-    assert "starting estimate" in text
+    assert "is only the starting estimate" in text
     assert "robot poses" in text and "camera:" in text and "about the optical axis" in text
     assert "effective degrees of freedom" in text
     d = cal.to_dict()["uncertainty"]

@@ -337,10 +337,12 @@ class Calibration:
     def summary(self) -> str:
         """A readable multi-line summary naming frames, units and quaternion order."""
         d = self.to_dict()
-        how = (f"{self.method} (starting estimate) + {self.REFINEMENT}" if self.refined
-               else f"{self.method} (closed form)")
+        how = f"{self.method} + {self.REFINEMENT}" if self.refined else f"{self.method} (closed form)"
         lines = [f"handeye: {self.setup.replace('_', '-')} calibration, method {how}, "
                  f"{self.n_stations} stations, {self.n_motions} motions ({self.pairing} pairing)"]
+        if self.refined and self.REFINEMENT == Calibration.REFINEMENT:
+            lines.append(f"  ({self.method} is only the starting estimate: the refinement iterates to convergence, "
+                         "so the refined X does not depend on the method)")
         for key in ("X", "Z"):
             p = d[key]
             t = np.array(p["translation_m"])
