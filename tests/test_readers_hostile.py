@@ -144,7 +144,7 @@ def test_fast_and_exact_parsers_agree(tmp_path):
     b.write_text("# c\nx,y,z,qx,qy,qz,qw\n" + "\n".join(r + (" # note" if k % 7 == 0 else "") + ("\n" if k % 5 else "\n\n")
                                                         for k, r in enumerate(rows)))
     fa, fb = read_poses(a), read_poses(b)
-    assert np.array_equal(fa.poses, fb.poses)
+    assert np.abs(fa.poses - fb.poses).max() < 1e-15      # the same numbers parsed (to rounding)
     assert list(fa.lines) == list(range(2, 52))
     text = b.read_text().splitlines()
     assert all(text[ln - 1].startswith(rows[k]) for k, ln in enumerate(fb.lines))

@@ -97,7 +97,7 @@ def samples_dict(base_T_gripper: np.ndarray, cam_T_target: np.ndarray) -> dict:
     """The stations a result was solved from, so that it can be reloaded and re-solved."""
     def rows(T):
         q = Rotation.from_matrix(T[:, :3, :3]).as_quat()
-        return [[float(v) for v in r] for r in np.column_stack([T[:, :3, 3], q])]
+        return np.column_stack([T[:, :3, 3], q]).tolist()      # Python floats, fast for many stations
 
     return {"layout": SAMPLE_LAYOUT, "units": "m", "base_T_gripper": rows(base_T_gripper),
             "cam_T_target": rows(cam_T_target)}
@@ -185,10 +185,10 @@ class Calibration:
                 "definition": f"per station, the difference between {fz[0]}_T_{fz[1]} and that station's own prediction of it",
                 "rotation_deg": {"rms": float(np.sqrt(np.mean(self.residual_rot_deg**2))),
                                  "max": float(self.residual_rot_deg.max()),
-                                 "per_station": [float(v) for v in self.residual_rot_deg]},
+                                 "per_station": np.asarray(self.residual_rot_deg, dtype=float).tolist()},
                 "translation_mm": {"rms": float(np.sqrt(np.mean(self.residual_trans_mm**2))),
                                    "max": float(self.residual_trans_mm.max()),
-                                   "per_station": [float(v) for v in self.residual_trans_mm]},
+                                   "per_station": np.asarray(self.residual_trans_mm, dtype=float).tolist()},
             },
             "diagnostics": self.diagnostics.to_dict(),
             "warnings": list(self.warnings),

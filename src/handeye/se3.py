@@ -39,6 +39,20 @@ def _det3(R: np.ndarray) -> np.ndarray:
             + c[..., 2] * (a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]))
 
 
+def _ortho_defect(R: np.ndarray) -> np.ndarray:
+    """``max |R^T R - I|`` of ``(N, 3, 3)`` matrices from the column dot products (vectorized over
+    N without a batched 3x3 matmul, which is slow for millions of poses)."""
+    c = [R[:, :, k] for k in range(3)]
+    out = np.zeros(len(R))
+    for i in range(3):
+        for j in range(i, 3):
+            d = np.einsum("ij,ij->i", c[i], c[j])
+            if i == j:
+                d -= 1.0
+            np.maximum(out, np.abs(d), out=out)
+    return out
+
+
 def check_poses(
     T, name: str = "poses", *, tol: float = ORTHO_TOL, orthonormalize: bool = False,
     max_translation: float | None = None,
@@ -92,8 +106,9 @@ def check_poses(
                         "wrong units, or a corrupted number")
     R = flat[:, :3, :3]
     det = _det3(R)
-    ortho = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(1, 2))
-    last = np.abs(flat[:, 3, :] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
+    ortho = _ortho_defect(R)
+    last = np.abs(flat[:, 3, :3]).max(axis=1)
+    np.maximum(last, np.abs(flat[:, 3, 3] - 1.0), out=last)
     limit = REPAIR_TOL if orthonormalize else tol
     # one combined test on the fast path; the code below only runs to name the defect
     ok = (last <= tol) & (np.maximum(ortho, np.abs(det - 1.0)) <= limit)

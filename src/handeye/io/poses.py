@@ -257,28 +257,20 @@ def _slow_rows(body: str, first_line: int, width: int, usecols: list, names: lis
     return np.array(table, dtype=float).reshape(-1, len(usecols)), lines, ids
 
 
-def _fast_rows(body: str, width: int, usecols: list):
-    """The table of the used columns in one vectorized pass, or None when the body needs the
-    exact parser (comments, quotes, blank lines, a wrong column count, a bad number)."""
-    if "#" in body or '"' in body:
+def _fast_rows(body: str, width: int, usecols: list, all_numeric: bool):
+    """The table of the used columns in one vectorized pass (``numpy.loadtxt``, which checks that
+    every row has the same number of columns), or None when the body needs the exact parser:
+    comments, quotes, blank lines, a non-numeric column, a wrong column count, a bad number."""
+    if not all_numeric or not body or "#" in body or '"' in body:
         return None
-    b = np.frombuffer(body.encode(), dtype=np.uint8)
-    if b.size == 0:
-        return None
-    ends = np.flatnonzero(b == 10)
-    if ends.size == 0 or ends[-1] != b.size - 1:
-        ends = np.append(ends, b.size)
-    commas = np.searchsorted(np.flatnonzero(b == 44), ends)
-    del b
-    if not (np.diff(commas, prepend=0) == width - 1).all():
-        return None
+    n_lines = body.count("\n") + (not body.endswith("\n"))
     try:
-        a = np.loadtxt(io.StringIO(body), delimiter=",", usecols=usecols, dtype=float, ndmin=2)
+        a = np.loadtxt(io.StringIO(body), delimiter=",", dtype=float, ndmin=2)
     except ValueError:
         return None
-    if a.shape[0] != ends.size or not np.isfinite(a).all():
+    if a.shape != (n_lines, width) or not np.isfinite(a[:, usecols]).all():
         return None
-    return a
+    return a[:, usecols]
 
 
 def _progress(label: str, size: int):
@@ -324,10 +316,10 @@ def _read_csv(path: Path, euler=None) -> tuple:
     if stamp_col is not None:
         usecols.append(stamp_col)
     del text
-    table = _fast_rows(body, width, usecols)
+    table = _fast_rows(body, width, usecols, id_col is None)
     if table is not None:
         lines = range(body_line, body_line + len(table))
-        ids = [ln.split(",")[id_col].strip() for ln in body.splitlines()] if id_col is not None else []
+        ids = []
     else:
         table, lines, ids = _slow_rows(body, body_line, width, usecols, names, path, id_col)
     if len(table) == 0:

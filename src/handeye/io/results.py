@@ -74,8 +74,11 @@ def write_result(result, path, *, inputs: dict | None = None, extra: dict | None
     suffix = Path(path).suffix.lower()
     if suffix not in (".yaml", ".yml", ".json"):
         raise InputFileError(path, f"unknown result file type {suffix!r}; use .yaml, .yml or .json")
-    data = result_dict(result, inputs=inputs, extra=extra)
-    atomic_write(path, dump(data, path), protect=(inputs or {}).values())
+    data, side = split_stations(result_dict(result, inputs=inputs, extra=extra), path)
+    with Outputs(protect=(inputs or {}).values()) as out:
+        out.add(path, dump(data, path))
+        if side is not None:
+            out.add(*side)
 
 
 # ---- the schema of a result file ------------------------------------------------------------------
@@ -415,7 +418,80 @@ def read_result(path) -> dict:
     data = load_structured(path)
     if not isinstance(data, dict) or "handeye_result" not in data:
         raise InputFileError(path, "not a handeye result file (no 'handeye_result' key)")
-    return check_result(data, path)
+    return check_result(join_stations(data, path), path)
+
+
+# ---- large results: the per-station arrays in a binary sidecar ---------------------------------
+
+#: Results with more stations than this keep their per-station arrays (samples, residuals,
+#: inlier flags) in a sidecar ``<result>.stations.npz`` instead of inline: a 1,000,000-station
+#: YAML would otherwise hold 16 million numbers (300 MB) and take minutes to write and read.
+STATIONS_INLINE_MAX = 10_000
+_SIDE_KEYS = ("base_T_gripper", "cam_T_target", "residual_rot_deg", "residual_trans_mm", "inliers")
+
+
+def split_stations(data: dict, path) -> tuple[dict, tuple | None]:
+    """``(data, None)``, or for more than :data:`STATIONS_INLINE_MAX` stations the result without
+    its per-station arrays (a ``stations_file`` section says where they are, and the residual
+    blocks keep their rms and max) and ``(sidecar_path, npz_bytes)`` to write beside it."""
+    import io
+
+    n = data.get("n_stations", 0)
+    if not isinstance(n, int) or n <= STATIONS_INLINE_MAX:
+        return data, None
+    arrays = {}
+    out = dict(data)
+    res = {k: dict(v) if isinstance(v, dict) else v for k, v in data["residuals"].items()}
+    arrays["residual_rot_deg"] = np.asarray(res["rotation_deg"].pop("per_station"), dtype=float)
+    arrays["residual_trans_mm"] = np.asarray(res["translation_mm"].pop("per_station"), dtype=float)
+    out["residuals"] = res
+    if "samples" in data:
+        smp = dict(data["samples"])
+        for k in ("base_T_gripper", "cam_T_target"):
+            arrays[k] = np.asarray(smp.pop(k), dtype=float)
+        out["samples"] = smp
+    if "outliers" in data:
+        o = dict(data["outliers"])
+        arrays["inliers"] = np.asarray(o.pop("inliers"), dtype=bool)
+        out["outliers"] = o
+    side = Path(str(path) + ".stations.npz")
+    out["stations_file"] = {
+        "path": side.name, "n_stations": n, "arrays": sorted(arrays),
+        "note": (f"{n} stations (more than {STATIONS_INLINE_MAX}): the per-station arrays (samples as rows "
+                 "x, y, z, qx, qy, qz, qw in metres; residuals in deg and mm; inlier flags) are in this numpy "
+                 ".npz file beside the result, read back by handeye.io.read_result")}
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return out, (str(side), buf.getvalue())
+
+
+def join_stations(data: dict, path) -> dict:
+    """The inverse of :func:`split_stations`: a result read with its sidecar's arrays put back."""
+    sf = data.get("stations_file")
+    if sf is None:
+        return data
+    if not isinstance(sf, dict) or not isinstance(sf.get("path"), str) or "/" in sf["path"] or "\\" in sf["path"]:
+        raise InputFileError(path, "result file field stations_file: expected {path: NAME.stations.npz} beside the result")
+    side = Path(path).parent / sf["path"]
+    try:
+        with np.load(side, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files if k in _SIDE_KEYS}
+    except Exception as e:  # noqa: BLE001 - numpy/zipfile raise many types for a damaged file
+        raise InputFileError(side, f"cannot read the result's per-station sidecar: {e}") from None
+    for k, a in arrays.items():
+        if a.dtype.kind not in "fb" or (a.dtype.kind == "f" and not np.isfinite(a).all()):
+            raise InputFileError(side, f"array {k!r} holds non-finite or non-numeric values")
+    out = dict(data)
+    res = {k: dict(v) if isinstance(v, dict) else v for k, v in data.get("residuals", {}).items()}
+    for key, arr in (("rotation_deg", "residual_rot_deg"), ("translation_mm", "residual_trans_mm")):
+        if arr in arrays and isinstance(res.get(key), dict):
+            res[key]["per_station"] = arrays[arr].tolist()
+    out["residuals"] = res
+    if "base_T_gripper" in arrays and isinstance(data.get("samples"), dict):
+        out["samples"] = {**data["samples"], **{k: arrays[k].tolist() for k in ("base_T_gripper", "cam_T_target")}}
+    if "inliers" in arrays and isinstance(data.get("outliers"), dict):
+        out["outliers"] = {**data["outliers"], "inliers": arrays["inliers"].tolist()}
+    return out
 
 
 def load_calibration(path):

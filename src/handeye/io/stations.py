@@ -167,7 +167,7 @@ def write_outputs(data: dict, *, output=None, report=None, exports=(), protect=(
     from ..errors import FrameWarning
     from .atomic import Outputs
     from .exports import export_text
-    from .results import dump
+    from .results import dump, split_stations
 
     out = Outputs(protect=protect)
     targets = ([("result", output)] if output else []) + ([("report", report)] if report else []) + \
@@ -179,7 +179,11 @@ def write_outputs(data: dict, *, output=None, report=None, exports=(), protect=(
         if kind == "result":
             if Path(p).suffix.lower() not in (".yaml", ".yml", ".json"):
                 raise HandEyeError(f"{p}: unknown result file type {Path(p).suffix!r}; use .yaml, .yml or .json")
-            jobs.append((p, dump(data, p), False))
+            small, side = split_stations(data, p)     # large results: per-station arrays beside it
+            jobs.append((p, dump(small, p), False))
+            if side is not None:
+                out.check(side[0])
+                jobs.append((side[0], side[1], False))
         elif kind == "report":
             from ..report import render_report
 
