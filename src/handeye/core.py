@@ -246,6 +246,24 @@ def target_pose(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndar
     return se3.make(R, Zi[:, :3, 3].mean(axis=0)), Zi
 
 
+#: Robot stations that all lie within these of the first one (degrees, millimetres) do not move:
+#: what separates them is pose noise, not motion.
+STILL_DEG, STILL_MM = 0.2, 1.0
+
+
+def _check_stations_move(G: np.ndarray) -> None:
+    """Raise when the robot stands still at every station (only noise separates the poses): the
+    motions then carry no information, which the solvers would report as a singular system."""
+    R0 = G[0, :3, :3]
+    ang = np.degrees(se3.rotation_angle(np.swapaxes(G[:, :3, :3], -1, -2) @ R0)).max()
+    dist = 1000.0 * np.linalg.norm(G[:, :3, 3] - G[0, :3, 3], axis=-1).max()
+    if ang <= STILL_DEG and dist <= STILL_MM:
+        raise DegenerateMotionError(
+            f"the stations do not move: all {len(G)} robot poses lie within {ang:.3g} deg and {dist:.3g} mm of "
+            "the first (pose noise, not motion), so the motions determine nothing; record stations that rotate "
+            "the gripper by 30 degrees or more about at least two different axes", "no_rotation")
+
+
 def calibrate(
     base_T_gripper,
     cam_T_target,
@@ -322,6 +340,7 @@ def calibrate(
         raise DegenerateMotionError(
             f"{len(G)} stations give at most one independent motion; Zhuang & Roth 1991, Theorem 1 "
             "needs two motions with non-parallel axes: record at least 3 stations", "too_few_motions")
+    _check_stations_move(G)
     if isinstance(noise, dict):
         import dataclasses
 

@@ -95,6 +95,24 @@ def joint_solution(A: np.ndarray, B: np.ndarray, *, balance: bool = True) -> tup
     return M, t
 
 
+def _cause(A: np.ndarray) -> str:
+    """Why eq. (10) failed for one motion set ``(M, 4, 4)``: the rotations, when they cannot
+    fix vec(R_X) (half-turns, parallel axes), else the translations."""
+    q = se3.quat_from_matrix(A[:, :3, :3])
+    angle = 2.0 * np.arctan2(np.linalg.norm(q[:, :3], axis=-1), q[:, 3])
+    rotating = angle > np.radians(0.5)
+    if rotating.any() and (angle[rotating] > np.pi - np.radians(2.0)).all():
+        return ("every rotating motion is a half-turn (180 deg), for which the rotation rows of eq. (10) do "
+                "not fix vec(R_X); add motions with other rotation angles")
+    axes = q[rotating, :3] / np.linalg.norm(q[rotating, :3], axis=-1, keepdims=True)
+    lam = np.linalg.eigvalsh(axes.T @ axes) if len(axes) else np.zeros(3)
+    if lam[-1] <= 0 or lam[1] <= 1e-3 * lam[-1]:
+        return ("the motions rotate about (nearly) parallel axes (planar motion), which leaves the rotation "
+                "about that axis free in eq. (10); add motions about a clearly different axis")
+    return ("the translations of the motions, which fix its scale in eq. (10), are too small or "
+            "inconsistent")
+
+
 @register("andreff")
 def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Andreff et al. 2001, eq. (10) jointly, the rotation block orthonormalized (det +1), and
@@ -102,10 +120,10 @@ def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     M, _ = joint_solution(A, B)
     det = np.linalg.det(M)
     if (~np.isfinite(det)).any() or (det < 0.5).any():
+        k = int(np.argmin(np.where(np.isfinite(np.ravel(det)), np.ravel(det), -np.inf)))
         raise SolverError(
             f"andreff: the 3 x 3 block of the Kronecker solution is far from a rotation (det "
-            f"{np.ravel(det)[int(np.argmin(np.ravel(det)))]:.3g}, expected ~1): the translations of the "
-            "motions, which fix its scale in eq. (10), are too small or inconsistent; use "
+            f"{np.ravel(det)[k]:.3g}, expected ~1): {_cause(A.reshape((-1,) + A.shape[-3:])[k])}; use "
             "method='zhuang_roth'")
     R_X = nearest_rotation(M)
     return se3.make(R_X, solve_translation(A, B, R_X))
