@@ -113,3 +113,39 @@ def test_schema_or_every_consumer_works(tmp_path_factory, edits):
     p = tmp_path_factory.mktemp("fz") / "r.yaml"
     p.write_text(yaml.safe_dump(data))
     load_calibration(p)
+
+
+def _studies():
+    """A real sensitivity study and a real plan, as their files hold them."""
+    from handeye.plan import choose_poses
+    from handeye.sensitivity import NoiseModel, sensitivity
+
+    rng = seeded(82)
+    s = simulate.stations(rng, 8)
+    noise = NoiseModel.from_units(robot_rot_deg=0.02, robot_trans_mm=0.1, sensor_rot_deg=0.1, sensor_trans_mm=0.3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sens = sensitivity(s.base_T_gripper, s.cam_T_target, noise=noise, trials=20, seed=0, progress=False)
+        cand = simulate.stations(rng, 30).base_T_gripper
+        plan = choose_poses(cand, 5, X=s.X, Z=s.Z, noise=noise, refine=0)
+    return json.loads(json.dumps(sens.to_dict())), json.loads(json.dumps(plan.to_dict()))
+
+
+SENS, PLAN = _studies()
+STUDY_PATHS = [("sensitivity", p) for p in _paths(SENS) if p] + [("plan", p) for p in _paths(PLAN) if p]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(STUDY_PATHS), values), min_size=1, max_size=3))
+def test_report_renders_any_study_section(edits):
+    """``report --sensitivity F`` / ``--plan F`` with a damaged file: the report still renders
+    (a section without the expected layout is shown as it is, bounded), never an internal error."""
+    data = check_result(copy.deepcopy(GOOD))
+    data["sensitivity"], data["plan"] = copy.deepcopy(SENS), copy.deepcopy(PLAN)
+    for (key, path), value in edits:
+        try:
+            _mutate(data[key], path, value)
+        except (KeyError, IndexError, TypeError):
+            pass
+    html = render_report(data)
+    assert html.startswith("<!DOCTYPE html>") and html.rstrip().endswith("</html>")

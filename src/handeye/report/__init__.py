@@ -244,7 +244,7 @@ def _scene(data: dict) -> tuple[str, dict] | tuple[None, None]:
     """The 3D view: base, recorded gripper and camera frames, the target (with a board outline),
     and the plan's chosen poses (orange path, labelled from 1) when the report has a plan."""
     smp = data.get("samples")
-    plan = studies.planned_poses(data)
+    plan = _planned_poses(data)
     if not smp and plan is None:
         return None, None
     names = data.get("frame_names") or {}
@@ -318,11 +318,24 @@ def _scene(data: dict) -> tuple[str, dict] | tuple[None, None]:
 
 def _study(key: str, sec) -> str:
     """A known section as tables and plots (:mod:`handeye.report.studies`), anything else as tables."""
-    if key == "sensitivity" and studies.is_sensitivity(sec):
-        return studies.sensitivity_section(sec)
-    if key == "plan" and studies.is_plan(sec):
-        return studies.plan_section(sec)
+    try:
+        if key == "sensitivity" and studies.is_sensitivity(sec):
+            return studies.sensitivity_section(sec)
+        if key == "plan" and studies.is_plan(sec):
+            return studies.plan_section(sec)
+    except (TypeError, KeyError, ValueError, AttributeError, IndexError, ZeroDivisionError, OverflowError):
+        # a hand-edited or foreign file: shown as it is (bounded), never a crash of the report
+        return (f"<p class='warn'>This {escape(key)} section does not have the layout 'handeye {escape(key)}' "
+                "writes; it is shown as it is.</p>" + _generic(sec, key=key))
     return _generic(sec, key=key)
+
+
+def _planned_poses(data: dict):
+    """:func:`studies.planned_poses`, or None for a plan section without the expected layout."""
+    try:
+        return studies.planned_poses(data)
+    except (TypeError, KeyError, ValueError, AttributeError, IndexError):
+        return None
 
 
 def render_report(data: dict, *, title: str | None = None) -> str:
