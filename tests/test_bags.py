@@ -55,8 +55,9 @@ def _msgs(ts, ros1: bool):
     return tfs, pose_msg
 
 
-def write_bag(path, *, ros1: bool, tf=(), static=(), poses=()):
-    """``tf``/``static``: (parent, child, stamps, T); ``poses``: (topic, frame, stamps, T[, msgtype])."""
+def write_bag(path, *, ros1: bool, tf=(), static=(), poses=(), storage: str = "sqlite3"):
+    """``tf``/``static``: (parent, child, stamps, T); ``poses``: (topic, frame, stamps, T[, msgtype]);
+    ``storage``: the ROS 2 storage plugin, ``"sqlite3"`` or ``"mcap"``."""
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     if "tf2_msgs/msg/TFMessage" not in ts.fielddefs:      # not in rosbags' ROS 1 store
         from rosbags.typesys import get_types_from_msg
@@ -70,7 +71,10 @@ def write_bag(path, *, ros1: bool, tf=(), static=(), poses=()):
     else:
         from rosbags.rosbag2 import Writer
 
-        w, ser = Writer(path, version=9), ts.serialize_cdr
+        from rosbags.rosbag2 import StoragePlugin
+
+        plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
+        w, ser = Writer(path, version=9, storage_plugin=plugin), ts.serialize_cdr
     tfm = "tf2_msgs/msg/TFMessage"
     events = []
     with w:

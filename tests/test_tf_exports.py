@@ -1,6 +1,6 @@
 """Issue 12, item 2: exports that keep a TF tree valid.
 
-Real ROS 1 and ROS 2 bags (written with rosbags, as in test_bags.py) hold the robot on /tf
+Real ROS 1 and ROS 2 (sqlite3 and mcap) bags (written with rosbags, as in test_bags.py) hold the robot on /tf
 (base_link -> tool0), the target detection on /tf (camera_optical -> target) and the camera
 driver's fixed camera_link -> camera_optical on /tf_static.  Calibrating against camera_optical
 and exporting with ``--camera-frame camera_link`` publishes tool0 -> camera_link =
@@ -37,12 +37,12 @@ def streams():
     return simulate.streams(seeded(71), 7, dwell=0.6, move=0.8, robot_rate=50.0, sensor_rate=20.0, offset=0.03)
 
 
-@pytest.fixture(scope="module", params=["ros1", "ros2"])
+@pytest.fixture(scope="module", params=["ros1", "ros2-sqlite3", "ros2-mcap"])
 def bag(request, streams, tmp_path_factory):
     s = streams
     d = tmp_path_factory.mktemp(request.param)
     path = d / ("cal.bag" if request.param == "ros1" else "cal_ros2")
-    write_bag(path, ros1=request.param == "ros1",
+    write_bag(path, ros1=request.param == "ros1", storage=request.param.split("-")[-1] if "-" in request.param else "sqlite3",
               tf=[("base_link", "tool0", s.robot_stamps, s.base_T_gripper),
                   ("camera_optical", "target", s.sensor_stamps, s.cam_T_target)],
               static=[("camera_link", "camera_optical", [0.0], LINK_T_OPTICAL[None])])
