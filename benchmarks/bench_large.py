@@ -7,6 +7,10 @@ resident set size).  Reading one file alone is timed in the same way, and the si
 file and its per-station sidecar are recorded.  Writes the section ``large`` of docs/benchmarks.md.
 
     PYTHONPATH=src python benchmarks/bench_large.py [--sizes 10000,100000,1000000]
+    PYTHONPATH=src python benchmarks/bench_large.py --profile 100000
+
+``--profile N`` instead profiles ``handeye.calibrate`` in-process on N stations (cProfile,
+cumulative time of its stages) and writes the section ``large-profile``: where the time goes.
 """
 
 from __future__ import annotations
@@ -53,10 +57,74 @@ def timed(cmd: list) -> tuple[float, float, str]:
     return secs, rss, r.stdout
 
 
+#: The stages of calibrate reported by --profile: (label, module file, function name).
+STAGES = [("calibrate (total)", "core.py", "calibrate"),
+          ("reading both CSV files", "poses.py", "read_poses"),
+          ("pose validation (check_poses)", "se3.py", "check_poses"),
+          ("motions (build_motions)", "motions.py", "build_motions"),
+          ("closed form + Lemma 2 checks (_solve_axxb)", "core.py", "_solve_axxb"),
+          ("observability (sigma_min_G)", "diagnostics.py", "sigma_min_G"),
+          ("ML refinement and covariance (refine)", "refine.py", "refine"),
+          ("  variance components (_component_matrices + _fisher_scoring)", "refine.py", "_component_matrices|_fisher_scoring"),
+          ("  residual covariances and inverses (covs, inverse)", "refine.py", "inverse"),
+          ("  Jacobians", "refine.py", "_jacobians")]
+
+
+def profile(n: int) -> None:
+    import cProfile
+    import pstats
+    import resource
+    import warnings
+
+    from handeye import calibrate
+    from handeye.io import read_poses
+
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        write_files(n, d)
+        pr = cProfile.Profile()
+        pr.enable()
+        t0 = time.perf_counter()
+        G = read_poses(d / "robot.csv").poses
+        C = read_poses(d / "sensor.csv").poses
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            calibrate(G, C)
+        wall = time.perf_counter() - t0
+        pr.disable()
+    st = pstats.Stats(pr).stats
+    rows = []
+    for label, mod, names in STAGES:
+        cum = sum(v[3] for (f, _, fn), v in st.items() if f.endswith(mod) and fn in names.split("|"))
+        rows.append([label, round(cum, 2), f"{100 * cum / wall:.0f}%"])
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    md = f"""## Large inputs: where the time goes (benchmarks/bench_large.py --profile {n})
+
+{machine()}.  {n:,} stations read from CSV and calibrated with the defaults, in one process
+under cProfile (which adds overhead; the shares are what matter): {wall:.1f} s in all, peak
+memory {rss:.0f} MB.  Cumulative seconds per stage (nested stages are indented and included in
+their parent):
+
+{table(["stage", "s", "share"], rows)}
+
+The refinement dominates time and memory: it materializes per-station 6 x 6 matrices for every
+variance component at once (`(K, N, 6, 6)` arrays, K = 4..8 components), about 10 kB per station
+at the peak, which is what makes 10^6 stations need about 10 GB.  Computing those sums over
+blocks of stations (the Fisher-scoring equations are sums over stations) would bound the memory;
+that change belongs to `handeye.refine` and is not made here.
+"""
+    write_section("large-profile", md)
+    print(md)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="10000,100000,1000000")
+    ap.add_argument("--profile", type=int, metavar="N", help="profile calibrate on N stations instead")
     args = ap.parse_args()
+    if args.profile:
+        profile(args.profile)
+        return
     sizes = [int(s) for s in args.sizes.split(",")]
     rows = []
     py = sys.executable
@@ -109,10 +177,13 @@ Default options (auto pairing, maximum-likelihood refinement and covariance).
 How the work scales: reading is one vectorized `numpy.loadtxt` pass per file after the header is
 validated (the exact line-by-line parser runs only to name a bad line), linear in N with memory
 about 5 x the file size; the validation of the poses is vectorized (column dot products, no
-batched 3x3 products); the calibration is linear in N (motions, closed form, per-station
-refinement); results with more than 10,000 stations keep their per-station arrays in a binary
-sidecar `out.yaml.stations.npz` (stated in the file's `stations_file` section), so the YAML stays
-a few kB.  Run: `PYTHONPATH=src python benchmarks/bench_large.py --sizes {args.sizes}`.
+batched 3x3 products); every step of the calibration does work linear in N (motions, closed
+form, per-station refinement), but the refinement holds per-station 6 x 6 matrices for all
+variance components at once, so its memory (about 10 kB per station) sets the peak, and at 10^6
+stations the machine (2 CPUs shared with other jobs during this run) spends more than linear time
+(see the profile section below); results with more than 10,000 stations keep their per-station
+arrays in a binary sidecar `out.yaml.stations.npz` (stated in the file's `stations_file` section),
+so the YAML stays a few kB.  Run: `PYTHONPATH=src python benchmarks/bench_large.py --sizes {args.sizes}`.
 """
     write_section("large", md)
     print(verdict)

@@ -211,6 +211,20 @@ def _load_inputs(args):
         stations=args.stations, refine_offset=args.refine_offset, method=getattr(args, "method", "zhuang_roth"))
 
 
+#: Inputs with at least this many stations print the long steps on a terminal (stderr).
+STAGE_NOTE_STATIONS = 100_000
+
+
+def _stage_note(n: int, quiet: bool):
+    """A printer of the long steps for large inputs on a terminal; silent otherwise."""
+    if quiet or n < STAGE_NOTE_STATIONS or not sys.stderr.isatty():
+        return lambda msg: None
+    import time
+
+    t0 = time.perf_counter()
+    return lambda msg: print(f"handeye: [{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
 def _run_calibrate(args) -> int:
     from .core import calibrate
     from .io import result_dict, write_outputs
@@ -222,10 +236,13 @@ def _run_calibrate(args) -> int:
     loaded = _load_inputs(args)
     G, C, inputs, extra = loaded.base_T_gripper, loaded.cam_T_target, loaded.inputs, loaded.extra
     options = _estimation(args)
+    note = _stage_note(len(G), args.quiet)
+    note(f"calibrating {len(G):,} stations (closed form, then {'refinement' if options['refine'] else 'no refinement'})")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # warnings are part of the result and printed below
         result = calibrate(G, C, setup=args.setup.replace("-", "_"), method=args.method, pairing=args.pairing,
                            **options)
+    note("writing the outputs")
     extra = _frame_names(args, extra, args.setup.replace("-", "_"))
     data = result_dict(result, inputs=inputs, extra=extra)
     data, tree = _camera_frame(args, data)

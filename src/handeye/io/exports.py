@@ -46,7 +46,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .. import se3
-from ..errors import HandEyeError, InputFileError, OptionError
+from ..errors import HandEyeError, InputFileError, OptionError, PoseError
 from .atomic import atomic_write
 from .frames import check_frame_name, frames_of, named_roles, with_camera_frame
 from .results import dump
@@ -286,11 +286,11 @@ def _from_static_args(args: list, path) -> np.ndarray:
         q = np.array([float(kv[k]) for k in ("--qx", "--qy", "--qz", "--qw")])
     except (KeyError, ValueError) as e:
         raise InputFileError(path, f"static_transform_publisher arguments incomplete: {e}") from None
-    n = np.linalg.norm(q)
-    if not (np.isfinite(t).all() and np.isfinite(q).all() and abs(n - 1.0) < 1e-6):
-        raise InputFileError(path, f"static_transform_publisher arguments: translation {t} and quaternion {q} "
-                                   "must be finite with a unit quaternion")
-    return se3.make(se3.matrix_from_quat(q / n), t), kv.get("--frame-id"), kv.get("--child-frame-id")
+    try:        # the one quaternion-row parser
+        T = se3.poses_from_quat_rows([[*t, *q]], "static_transform_publisher", tol=1e-6)[0]
+    except PoseError as e:
+        raise InputFileError(path, f"static_transform_publisher arguments: {e.defect}") from None
+    return T, kv.get("--frame-id"), kv.get("--child-frame-id")
 
 
 def read_export(path, fmt: str | None = None, *, which: str = "X") -> tuple[str, str, np.ndarray]:

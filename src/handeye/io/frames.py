@@ -171,11 +171,12 @@ def parse_pose7(text: str, what: str) -> np.ndarray:
         raise OptionError(f"{what}: {text!r} is not x,y,z,qx,qy,qz,qw (7 comma-separated numbers)") from None
     if len(vals) != 7 or not np.isfinite(vals).all():
         raise OptionError(f"{what}: expected 7 finite numbers x,y,z,qx,qy,qz,qw, got {text!r}")
-    q = np.array(vals[3:])
-    n = np.linalg.norm(q)
-    if abs(n - 1.0) > 1e-3:
-        raise OptionError(f"{what}: quaternion (qx, qy, qz, qw) has norm {n:.6g}, not 1")
-    return se3.make(se3.matrix_from_quat(q / n), vals[:3])
+    from ..errors import PoseError
+
+    try:        # the one quaternion-row parser and pose validator
+        return se3.check_poses(se3.poses_from_quat_rows([vals], what), what)[0]
+    except PoseError as e:
+        raise OptionError(f"{what}: {e.defect}") from None
 
 
 def frames_of(data: dict, which: str) -> tuple[str, str]:

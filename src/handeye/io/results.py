@@ -533,6 +533,4 @@ def load_calibration(path):
 
 def _from_rows(rows):
     """Validated sample rows (``check_result``) -> (N, 4, 4)."""
-    a = np.asarray(rows, dtype=float)
-    n = np.linalg.norm(a[:, 3:], axis=1, keepdims=True)
-    return se3.make(se3.matrix_from_quat(a[:, 3:] / n), a[:, :3])
+    return se3.poses_from_quat_rows(rows, "samples")        # the one quaternion-row parser

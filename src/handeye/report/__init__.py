@@ -260,8 +260,7 @@ def _scene(data: dict) -> tuple[str, dict] | tuple[None, None]:
     if plan is not None and (X is None or Z is None):
         X, Z, setup = plan["X"], plan["Z"], plan["setup"]
     if smp:
-        rows = np.asarray(smp["base_T_gripper"], float)
-        G = se3.make(se3.matrix_from_quat(rows[:, 3:]), rows[:, :3])
+        G = se3.poses_from_quat_rows(smp["base_T_gripper"], "samples.base_T_gripper")
     else:
         G = np.zeros((0, 4, 4))
     Gp = plan["G"] if plan is not None else np.zeros((0, 4, 4))

@@ -246,10 +246,14 @@ def _poses(rows) -> np.ndarray | None:
         a = np.asarray(rows, dtype=float)
     except (TypeError, ValueError):
         return None
-    if a.ndim != 2 or a.shape[1] != 7 or not len(a) or not np.isfinite(a).all():
+    if a.ndim != 2 or a.shape[1] != 7 or not len(a):
         return None
-    q = a[:, 3:] / np.linalg.norm(a[:, 3:], axis=1, keepdims=True)
-    return se3.make(se3.matrix_from_quat(q), a[:, :3])
+    from ..errors import PoseError
+
+    try:        # the one quaternion-row parser
+        return se3.poses_from_quat_rows(a)
+    except PoseError:
+        return None
 
 
 def _matrix(d) -> np.ndarray | None:
