@@ -298,3 +298,39 @@ def test_fuzz_bit_flipped_bag(bag_bytes, data):
             except HandEyeError:
                 return
         _check(out["r"])
+
+
+@st.composite
+def stamped_csv_text(draw):
+    rows = _mutated_rows(draw, 8)
+    stamps = [draw(st.sampled_from(["0", "1", "2.5", "nan", "1e18", "-1", "abc", "1"])) for _ in rows]
+    return "stamp,x,y,z,qx,qy,qz,qw\n" + "".join(f"{s}," + ",".join(r) + "\n" for s, r in zip(stamps, rows))
+
+
+@given(stamped_csv_text())
+@FUZZ
+def test_fuzz_stamped_csv_trajectory(text):
+    from handeye.io import read_trajectory
+
+    _run("s.csv", text, read_trajectory)
+
+
+@given(st.lists(st.sampled_from(HOSTILE + ["600", "320", "0.1"]), min_size=1, max_size=10))
+@FUZZ
+def test_fuzz_intrinsics_spec_and_json(vals):
+    import json
+
+    from handeye.vision.intrinsics import load_intrinsics, read_intrinsics
+
+    try:
+        _intrinsics_check(load_intrinsics(",".join(vals)))
+    except HandEyeError:
+        pass
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "cam.json"
+        p.write_text('{"camera_matrix": [' + ", ".join(vals[:9]) + '], "image_width": 640, "image_height": 480}')
+        try:
+            _intrinsics_check(read_intrinsics(p))
+        except HandEyeError:
+            pass
+    del json

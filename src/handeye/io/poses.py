@@ -111,6 +111,15 @@ class PoseFile:
     format: str = "xyzw"                   # the row layout (a POSE_FORMATS name)
 
 
+def file_state(path) -> str:
+    """``"file"``, ``"dir"``, ``"missing"``, or the operating system's reason (a name too long...)."""
+    try:
+        p = Path(path)
+        return "file" if p.is_file() else "dir" if p.is_dir() else "missing" if not p.exists() else "other"
+    except (OSError, ValueError) as e:
+        return str(getattr(e, "strerror", None) or e)
+
+
 def read_text(path) -> str:
     """The text of a file read as UTF-8 (a byte-order mark is dropped).
 
@@ -487,10 +496,10 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
         Naming the file, the line (CSV) or pose index (JSON/YAML), and the column.
     """
     path = Path(path)
-    if not path.exists():
-        raise InputFileError(path, "no such file")
-    if path.is_dir():
-        raise InputFileError(path, "is a directory, expected a pose file")
+    state = file_state(path)
+    if state != "file":
+        raise InputFileError(str(path)[:200], {"missing": "no such file", "dir": "is a directory, expected a pose file",
+                                               "other": "is not a regular file"}.get(state, state))
     suffix = path.suffix.lower()
     stamps, ids, file_units = None, [], None
     if suffix in (".json", ".yaml", ".yml"):

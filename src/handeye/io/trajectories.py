@@ -27,7 +27,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from .. import se3
 from ..errors import HandEyeError, InputFileError, PoseError
-from .poses import MAX_ANGLE, MAX_STAMP, UNITS, _number, _value, read_poses, read_text
+from .poses import MAX_ANGLE, MAX_STAMP, UNITS, _number, _value, file_state, read_poses, read_text
 
 
 @dataclass
@@ -150,8 +150,8 @@ def _tum_table(text: str, path):
 def read_tum(path, *, units: str | None = None, name: str = "poses") -> Trajectory:
     """Read a TUM trajectory ``t x y z qx qy qz qw`` (seconds, metres unless ``units="mm"``)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, "no such file")
+    if file_state(path) != "file":
+        raise InputFileError(str(path)[:200], "no such file")
     u = _check_units(path, units)
     a, lines = _tum_table(read_text(path), path)
     try:
@@ -194,8 +194,8 @@ def _visp_rows(data, path) -> np.ndarray:
 def read_visp(path, *, units: str | None = None, name: str = "poses") -> Trajectory:
     """Read ViSP pose-vector YAML (``data:`` rows ``[tx, ty, tz, tux, tuy, tuz]``, theta-u in radians)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, "no such file")
+    if file_state(path) != "file":
+        raise InputFileError(str(path)[:200], "no such file")
     u = _check_units(path, units)
     from ._yaml import load
 
@@ -261,8 +261,8 @@ def read_visp_series(spec, *, units: str | None = None, name: str = "poses") -> 
 
 def is_series(path) -> bool:
     """A directory or a glob pattern that is not itself a file."""
-    p = Path(str(path))
-    return p.is_dir() or (not p.exists() and any(ch in str(path) for ch in "*?["))
+    state = file_state(path)
+    return state == "dir" or (state == "missing" and any(ch in str(path) for ch in "*?["))
 
 
 def _looks_like_visp(path: Path) -> bool:
@@ -291,8 +291,10 @@ def read_trajectory(path, *, units: str | None = None, name: str = "poses", form
     ``stamp`` column); None picks by extension and content.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputFileError(path, "no such file" if not path.exists() else "is not a file")
+    state = file_state(path)
+    if state != "file":
+        raise InputFileError(str(path)[:200], "no such file" if state == "missing" else "is not a file"
+                             if state in ("dir", "other") else state)
     if format is None:
         format = "tum" if _looks_like_tum(path) else "visp" if _looks_like_visp(path) else "poses"
     if format == "tum":
@@ -328,6 +330,6 @@ def read_stations(path, *, units: str | None = None, name: str = "poses", orthon
     if is_series(path):
         return read_visp_series(path, units=units, name=name)
     path = Path(path)
-    if path.is_file() and (_looks_like_tum(path) or _looks_like_visp(path)):
+    if file_state(path) == "file" and (_looks_like_tum(path) or _looks_like_visp(path)):
         return read_trajectory(path, units=units, name=name).poses
     return read_poses(path, units=units, name=name, orthonormalize=orthonormalize).poses

@@ -249,11 +249,14 @@ def _find(d: dict, *keys):
 
 def read_intrinsics(path) -> Intrinsics:
     """Read intrinsics from an OpenCV FileStorage YAML/JSON or a ROS ``camera_info`` YAML file."""
+    from ..io.poses import file_state
+
     path = Path(path)
-    if not path.exists():
+    state = file_state(path)
+    if state == "missing":
         raise InputFileError(path, "no such intrinsics file (give a file, or a spec fx,fy,cx,cy[,k1,k2,p1,p2,k3])")
-    if path.is_dir():
-        raise InputFileError(path, "is a directory, expected an intrinsics file")
+    if state != "file":
+        raise InputFileError(str(path)[:200], "is a directory, expected an intrinsics file" if state == "dir" else state)
     from ..io.poses import read_text
 
     text = read_text(path)
@@ -379,8 +382,10 @@ def read_visp_camera_xml(path, text: str | None = None, *, camera: str | None = 
 
 def load_intrinsics(file_or_spec: str) -> Intrinsics:
     """A file path if it exists or looks like one, else a ``fx,fy,cx,cy,...`` spec."""
+    from ..io.poses import file_state
+
     s = str(file_or_spec)
-    if not Path(s).exists() and _SPEC_RE.match(s):
+    if file_state(s) != "file" and _SPEC_RE.match(s):
         return parse_intrinsics_spec(s)
     return read_intrinsics(s)
 
