@@ -284,3 +284,17 @@ def test_essential_stations_are_flagged_and_the_index_base_is_honoured(data):
     again = render_report(d)
     assert _svg(again, "sensitivity-influence-rot") == svg
     assert _svg(again, "sensitivity-data-influence-rot") == _svg(html, "sensitivity-data-influence-rot")
+
+
+def test_report_states_the_refinement_as_the_summary_does():
+    import warnings
+
+    rng = seeded(8)
+    st = simulate.add_noise(rng, simulate.stations(rng, 8), robot_rot=1e-4, sensor_rot=1e-3, sensor_trans=1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for refine, how in ((True, "zhuang_roth + maximum-likelihood refinement"), (False, "zhuang_roth (closed form)")):
+            cal = calibrate(st.base_T_gripper, st.cam_T_target, refine=refine)
+            html = render_report(result_dict(cal))
+            assert how in cal.summary() and f"<h1>handeye calibration report: eye-in-hand, {how}</h1>" in html
+            assert "id='other'" not in html

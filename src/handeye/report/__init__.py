@@ -26,7 +26,7 @@ __all__ = ["render_report", "write_report"]
 
 KNOWN = {"handeye_result", "conventions", "setup", "method", "pairing", "n_stations", "n_motions", "X", "Z",
          "residuals", "diagnostics", "warnings", "samples", "inputs", "frame_names", "uncertainty",
-         "covariance", "rejected", "outliers", "timesync", "doctor", "sensitivity", "plan"}
+         "covariance", "rejected", "outliers", "timesync", "doctor", "sensitivity", "plan", "refined"}
 
 CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px auto;max-width:980px;color:#222;padding:0 12px}
@@ -328,7 +328,8 @@ def _study(key: str, sec) -> str:
 def render_report(data: dict, *, title: str | None = None) -> str:
     """The report as one HTML string (self-contained, offline)."""
     setup = data.get("setup", "?").replace("_", "-")
-    title = title or f"handeye calibration report: {setup}, {data.get('method', '?')}"
+    how = {True: " + maximum-likelihood refinement", False: " (closed form)"}.get(data.get("refined"), "")
+    title = title or f"handeye calibration report: {setup}, {data.get('method', '?')}{how}"
     res = data["residuals"]
     rej_idx, rej_html = _rejected(data)
     body = [f"<h1>{escape(title)}</h1>",
