@@ -213,7 +213,7 @@ def _load_inputs(args):
 
 def _run_calibrate(args) -> int:
     from .core import calibrate
-    from .io import result_dict, write_outputs
+    from .io import result_dict
 
     if args.images:
         return _run_calibrate_images(args)
@@ -306,7 +306,7 @@ def _write_outputs(data: dict, args, tree=None, *, protect, source=None) -> list
 
 
 def _run_calibrate_images(args) -> int:
-    from .io import result_dict, write_outputs
+    from .io import result_dict
     from .io.trajectories import read_stations
 
     if args.sensor or args.bag or args.sync:
@@ -438,7 +438,6 @@ def _run_resolve(args) -> int:
         read_poses,
         read_result,
         result_dict,
-        write_outputs,
     )
 
     cal = load_calibration(args.result)
