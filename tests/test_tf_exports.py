@@ -180,3 +180,19 @@ def test_python_form(tmp_path, bag):
         write_outputs(with_camera_frame(data, "camera_link", tree.static_transform("camera_link", "camera_optical")),
                       exports=[str(tmp_path / "y.launch.py")], tf_tree=tree)
     assert read_export(tmp_path / "y.launch.py")[:2] == ("tool0", "camera_link")
+
+
+def test_hostile_frame_name_in_a_bag(tmp_path, streams, capsys):
+    """A bag whose TF frame name carries a shell payload: refused before anything is written,
+    naming the option the frame came from."""
+    s = streams
+    evil = "tool0\ntouch pwned"
+    path = tmp_path / "evil_ros2"
+    write_bag(path, ros1=False, tf=[("base_link", evil, s.robot_stamps, s.base_T_gripper),
+                                    ("camera_optical", "target", s.sensor_stamps, s.cam_T_target)])
+    rc = main(["calibrate", "--bag", str(path), "--robot-frames", f"base_link:{evil}", "--sensor-frames",
+               "camera_optical:target", "--setup", "eye-in-hand", "-q", "-o", str(tmp_path / "r.yaml"),
+               "--export", str(tmp_path / "x.sh")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "--robot-frames" in err and "not a valid ROS frame name" in err, err
+    assert not (tmp_path / "r.yaml").exists() and not (tmp_path / "x.sh").exists()

@@ -248,6 +248,9 @@ def _frame_names(args, extra: dict, setup: str) -> dict:
     from .io.frames import check_frame_name
 
     names = dict(extra.get("frame_names") or {})
+    for role, frame in names.items():       # the TF frames a bag was read with
+        check_frame_name(frame, f"{'--robot-frames' if role in ('base', 'gripper') else '--sensor-frames'} "
+                                f"(a frame of the bag)")
     roles = {"--parent-frame": "gripper" if setup == "eye_in_hand" else "base", "--child-frame": "cam"}
     for flag, value in (("--parent-frame", args.parent_frame), ("--child-frame", args.child_frame)):
         if value is None:
