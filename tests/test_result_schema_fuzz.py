@@ -12,7 +12,6 @@ import json
 import warnings
 
 import pytest
-import yaml
 from conftest import seeded
 
 hypothesis = pytest.importorskip("hypothesis")
@@ -22,7 +21,7 @@ from hypothesis import strategies as st  # noqa: E402
 from handeye import calibrate, simulate  # noqa: E402
 from handeye.errors import InputFileError  # noqa: E402
 from handeye.io import FORMATS, check_result, export_text  # noqa: E402
-from handeye.io.results import load_calibration  # noqa: E402
+from handeye.io.results import dump, load_calibration  # noqa: E402
 from handeye.report import render_report  # noqa: E402
 
 
@@ -102,7 +101,7 @@ def test_schema_or_every_consumer_works(tmp_path_factory, edits):
     for path, value in edits:
         try:
             _mutate(d, path, value)
-        except (KeyError, IndexError, TypeError):
+        except (KeyError, IndexError, TypeError, AttributeError):
             pass                         # the path went away with an earlier edit
     try:
         data = check_result(d, "fuzz.yaml")
@@ -111,7 +110,7 @@ def test_schema_or_every_consumer_works(tmp_path_factory, edits):
         return
     _consume(data)
     p = tmp_path_factory.mktemp("fz") / "r.yaml"
-    p.write_text(yaml.safe_dump(data))
+    p.write_text(dump(data, p))          # handeye's own writer: what it writes, it reads back
     load_calibration(p)
 
 
@@ -126,7 +125,7 @@ def _studies():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sens = sensitivity(s.base_T_gripper, s.cam_T_target, noise=noise, trials=20, seed=0, progress=False)
-        cand = simulate.stations(rng, 30).base_T_gripper
+        cand = simulate.stations(rng, 30, X=s.X, Z=s.Z).base_T_gripper
         plan = choose_poses(cand, 5, X=s.X, Z=s.Z, noise=noise, refine=0)
     return json.loads(json.dumps(sens.to_dict())), json.loads(json.dumps(plan.to_dict()))
 
@@ -145,7 +144,7 @@ def test_report_renders_any_study_section(edits):
     for (key, path), value in edits:
         try:
             _mutate(data[key], path, value)
-        except (KeyError, IndexError, TypeError):
+        except (KeyError, IndexError, TypeError, AttributeError):
             pass
     html = render_report(data)
     assert html.startswith("<!DOCTYPE html>") and html.rstrip().endswith("</html>")

@@ -186,3 +186,20 @@ def _write(tmp_path, text):
     p = tmp_path / "r.yaml"
     p.write_text(text)
     return p
+
+
+def test_written_files_hold_no_alias_even_for_shared_objects(tmp_path, result_text):
+    """A result dict in which one object appears twice (the same list under two keys) is written
+    out twice, never as an anchor and alias that the reader would then refuse."""
+    from handeye.io.results import dump
+
+    data = read_result(_write(tmp_path, result_text))
+    shared = ["a shared warning"]
+    data["warnings"] = shared
+    data["diagnostics"]["warnings"] = shared
+    text = dump(data, "r.yaml")
+    assert "&id" not in text and "*id" not in text
+    p = tmp_path / "again.yaml"
+    p.write_text(text)
+    back = read_result(p)
+    assert back["warnings"] == back["diagnostics"]["warnings"] == shared

@@ -1,5 +1,5 @@
 """The one YAML loader of every file handeye reads: safe (no ``!!python`` tags) and without
-anchors and aliases.
+anchors and aliases; and the dumper of every YAML file it writes, which writes none.
 
 ``yaml.safe_load`` builds aliases as shared references, so a few hundred bytes of nested
 aliases (a "billion laughs" file) describe 10^9 leaves that every consumer that walks the
@@ -58,3 +58,16 @@ def load(text: str, path=None, *, loader=SafeLoader):
         if path is None:
             raise AliasError("nested too deeply") from None
         raise InputFileError(path, "cannot parse: nested too deeply") from None
+
+
+class SafeDumper(yaml.SafeDumper):
+    """``yaml.SafeDumper`` that never writes an anchor or alias: an object that appears twice in
+    the data is written out twice, so that every file handeye writes is one it reads back."""
+
+    def ignore_aliases(self, data):
+        return True
+
+
+def dump(data, **kwargs) -> str:
+    """``yaml.safe_dump`` without anchors and aliases (:class:`SafeDumper`)."""
+    return yaml.dump(data, Dumper=SafeDumper, **kwargs)

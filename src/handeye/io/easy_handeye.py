@@ -91,7 +91,7 @@ def read_easy_handeye(path) -> EasyHandeyeCalibration:
 
 def easy_handeye_text(X, setup: str, frames: dict, header: str = "") -> str:
     """The easy_handeye YAML of ``X`` for ``setup``; ``frames`` maps the roles to frame names."""
-    import yaml
+    from ._yaml import dump as yaml_dump
 
     T = se3.check_poses(np.asarray(X, float), "X")
     q = se3.quat_from_matrix(T[:3, :3])
@@ -99,4 +99,4 @@ def easy_handeye_text(X, setup: str, frames: dict, header: str = "") -> str:
            "robot_base_frame": str(frames["base"]), "robot_effector_frame": str(frames["gripper"]),
            "tracking_base_frame": str(frames["cam"]), "tracking_marker_frame": str(frames["target"]),
            "transformation": dict(zip(_T_KEYS, (float(v) for v in (*T[:3, 3], *q))))}
-    return header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=False)
+    return header + yaml_dump(doc, sort_keys=False, default_flow_style=False)

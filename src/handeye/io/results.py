@@ -28,12 +28,12 @@ def dump(data: dict, path) -> str:
     """Serialize a result dict as JSON (``.json``) or YAML (anything else)."""
     if Path(path).suffix.lower() == ".json":
         return json.dumps(data, indent=2) + "\n"
-    import yaml
+    from ._yaml import dump as yaml_dump
 
     header = ("# handeye calibration result. Transforms are parent_T_child (p_parent = T @ p_child);\n"
               "# translations in metres, angles in degrees, residual translations in millimetres;\n"
               "# quaternions are x, y, z, w (scalar last).\n")
-    return header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
+    return header + yaml_dump(data, sort_keys=False, default_flow_style=None, width=120)
 
 
 def result_dict(result, *, inputs: dict | None = None, extra: dict | None = None) -> dict:

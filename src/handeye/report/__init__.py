@@ -319,10 +319,11 @@ def _scene(data: dict) -> tuple[str, dict] | tuple[None, None]:
 def _study(key: str, sec) -> str:
     """A known section as tables and plots (:mod:`handeye.report.studies`), anything else as tables."""
     try:
-        if key == "sensitivity" and studies.is_sensitivity(sec):
-            return studies.sensitivity_section(sec)
-        if key == "plan" and studies.is_plan(sec):
-            return studies.plan_section(sec)
+        with np.errstate(all="ignore"):        # absurd numbers in a foreign file: no numpy chatter
+            if key == "sensitivity" and studies.is_sensitivity(sec):
+                return studies.sensitivity_section(sec)
+            if key == "plan" and studies.is_plan(sec):
+                return studies.plan_section(sec)
     except (TypeError, KeyError, ValueError, AttributeError, IndexError, ZeroDivisionError, OverflowError):
         # a hand-edited or foreign file: shown as it is (bounded), never a crash of the report
         return (f"<p class='warn'>This {escape(key)} section does not have the layout 'handeye {escape(key)}' "
@@ -333,7 +334,8 @@ def _study(key: str, sec) -> str:
 def _planned_poses(data: dict):
     """:func:`studies.planned_poses`, or None for a plan section without the expected layout."""
     try:
-        return studies.planned_poses(data)
+        with np.errstate(all="ignore"):
+            return studies.planned_poses(data)
     except (TypeError, KeyError, ValueError, AttributeError, IndexError):
         return None
 
@@ -359,7 +361,8 @@ def render_report(data: dict, *, title: str | None = None) -> str:
                            svg_id="residual-rot", highlight=rej_idx, rms=res["rotation_deg"]["rms"]),
              svg.bar_chart(res["translation_mm"]["per_station"], title="translation residual", unit="mm",
                            svg_id="residual-trans", highlight=rej_idx, rms=res["translation_mm"]["rms"])]
-    scene, info = _scene(data)
+    with np.errstate(all="ignore"):
+        scene, info = _scene(data)
     body.append("<h2 id='frames'>Frames (3D)</h2>")
     if scene:
         plan_note = (" The orange dashed line and frames are the plan's chosen poses (labelled in the order to "

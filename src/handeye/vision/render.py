@@ -199,7 +199,7 @@ def default_camera(size=(640, 480), *, distortion=True) -> Intrinsics:
 def write_dataset(ds: ImageDataset, directory, *, prefix: str = "img") -> dict:
     """Write a rendered dataset: ``{prefix}_NNN.png``, ``robot.csv`` (x,y,z,qx,qy,qz,qw, metres),
     ``intrinsics.yaml`` (OpenCV FileStorage) and ``truth.yaml`` (X, Z); returns their paths."""
-    import yaml
+    from ..io._yaml import dump as yaml_dump
 
     from ..io.results import atomic_write
     from .intrinsics import write_intrinsics
@@ -216,7 +216,7 @@ def write_dataset(ds: ImageDataset, directory, *, prefix: str = "img") -> dict:
     write_intrinsics(ds.intrinsics, d / "intrinsics.yaml")
     truth = {"setup": ds.setup, "target": ds.target.spec, "units": "m",
              "X": [[float(v) for v in r] for r in ds.X], "Z": [[float(v) for v in r] for r in ds.Z]}
-    atomic_write(d / "truth.yaml", yaml.safe_dump(truth, sort_keys=False))
+    atomic_write(d / "truth.yaml", yaml_dump(truth, sort_keys=False))
     return {"images": str(d / f"{prefix}_*.png"), "robot": str(d / "robot.csv"),
             "intrinsics": str(d / "intrinsics.yaml"), "truth": str(d / "truth.yaml")}
 
