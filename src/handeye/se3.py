@@ -85,7 +85,7 @@ def check_poses(
     T = np.asarray(T)
     if T.ndim < 2 or T.shape[-2:] != (4, 4):
         raise PoseError(name, None, f"expected shape (..., 4, 4), got {T.shape}")
-    if not (np.issubdtype(T.dtype, np.number) or T.dtype == bool) or np.iscomplexobj(T):
+    if not np.issubdtype(T.dtype, np.number) or np.iscomplexobj(T):
         raise PoseError(name, None, f"expected real numbers, got dtype {T.dtype}")
     T = np.array(T, dtype=float)
     batch = T.shape[:-2]
