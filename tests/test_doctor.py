@@ -153,3 +153,17 @@ def test_shifted_station_lists_are_named(shift):
     assert rep.mispaired and rep.pairing_shift == shift, rep.text()
     assert f"robot station k{shift:+d}" in rep.findings[0]
     assert f"start of the {'sensor' if shift > 0 else 'robot'} list" in rep.findings[0]
+
+
+def test_many_stations_are_judged_on_an_even_subset(monkeypatch):
+    import handeye.doctor as doctor
+
+    monkeypatch.setattr(doctor, "MAX_STATIONS", 12)
+    rng = np.random.default_rng(9)
+    st = simulate.add_noise(rng, simulate.stations(rng, 40, X=X_EIH, Z=Z_EIH), sensor_rot=1e-3, sensor_trans=1e-3)
+    rep = diagnose(st.base_T_gripper, se3.inv(st.cam_T_target), setup="eye_in_hand")
+    assert not rep.ok and "pass --invert-sensor" in rep.findings[0]
+    assert any("judged on 12 of the 40 stations" in n for n in rep.notes)
+    # a shift is still found on consecutive stations
+    rep = diagnose(st.base_T_gripper[:-1], st.cam_T_target[1:], setup="eye_in_hand")
+    assert rep.mispaired and rep.pairing_shift == 1

@@ -265,3 +265,19 @@ def test_doctor_quaternion_order_law(roll, order):
             assert rep.quaternion_order[other] == "as read"
             assert rep.recommended.flags() == "--setup eye-in-hand", (t, side, rep.text())
         assert diagnose(G, C).quaternion_order == {"robot": "as read", "sensor": "as read"}
+
+
+@pytest.mark.parametrize("side", ["robot", "sensor"])
+def test_doctor_quaternion_order_with_millimetres_read_as_metres(side):
+    """Two mistakes at once: the misordered file and the units are both found (the order test
+    leaves the sensor scale free, so wrong units neither hide nor fake a misorder)."""
+    from handeye.doctor import _reorder
+
+    st = noisy(seeded(900), 12)
+    G, C = st.base_T_gripper.copy(), st.cam_T_target.copy()
+    (G if side == "robot" else C)[:, :3, 3] *= 1000.0
+    G = _reorder(G, "xyzw")                     # a w,x,y,z robot file read as x,y,z,w
+    rep = diagnose(G, C)
+    assert rep.quaternion_order == {"robot": "wxyz", "sensor": "as read"}, rep.text()
+    assert rep.unit_flags == [f"--{side}-units mm"] and not rep.ok
+    assert rep.recommended.flags() == "--setup eye-in-hand"

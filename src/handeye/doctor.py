@@ -67,6 +67,10 @@ ANGLE_OK_DEG = 1.0
 #: A quaternion reading other than the one read is reported when its translation residuals are
 #: below the as-read ones by this factor and this margin (mm), rotations fitting as well.
 QUAT_TRANS_RATIO, QUAT_TRANS_MARGIN_MM = 3.0, 5.0
+#: The hypotheses are judged on at most this many stations (evenly spaced in the given order).
+MAX_STATIONS = 200
+#: A pairing shift is looked for among this many consecutive stations.
+SHIFT_STATIONS = 300
 #: Station shifts tried when the poses look mispaired (one pose missing or extra at an end).
 MAX_SHIFT = 3
 
@@ -202,14 +206,14 @@ def _scale(A, B, R_X) -> float:
     return float(sol[3])
 
 
-def _fit(G, C, setup, method, invert_robot=False, invert_sensor=False):
+def _fit(G, C, setup, method, invert_robot=False, invert_sensor=False, estimate_scale=False):
     """Closed-form calibration of one interpretation: (rms rotation deg, rms translation mm, result)."""
     from .core import calibrate
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         cal = calibrate(se3.inv(G) if invert_robot else G, se3.inv(C) if invert_sensor else C, setup=setup,
-                        method=method, refine=False)
+                        method=method, refine=False, estimate_scale=estimate_scale)
     return (float(np.sqrt(np.mean(cal.residual_rot_deg**2))), float(np.sqrt(np.mean(cal.residual_trans_mm**2))),
             cal)
 
@@ -230,7 +234,8 @@ def _quaternion_orders(G, C, setup, method) -> tuple[str, str, float, float]:
         for ir in (False, True):
             for isn in (False, True):
                 try:
-                    fits.append(_fit(Gr, Cr, setup, method, ir, isn)[:2])
+                    # a free sensor scale: units read wrong must not hide (or fake) an order
+                    fits.append(_fit(Gr, Cr, setup, method, ir, isn, estimate_scale=True)[:2])
                 except HandEyeError:
                     pass
         return min(fits, key=lambda f: f[1]) if fits else (np.inf, np.inf)
@@ -264,6 +269,43 @@ def _shift(G: np.ndarray, C: np.ndarray) -> tuple[int, float] | None:
     return (min(good)[1], min(good)[0]) if good else None
 
 
+def _units(Gq, Cq, G, C, fitting, mispaired):
+    """Units, with a fitting interpretation's rotation (rotations do not depend on units):
+    (sensor-to-robot scale, unit flags, robot factor, sensor factor, problems)."""
+    from .motions import motions_from_poses
+
+    f0 = next(h for h in fitting if not h.swap) if any(not h.swap for h in fitting) else fitting[0]
+    G0, C0 = (Cq, Gq) if f0.swap else (Gq, Cq)
+    A, B, _ = motions_from_poses(se3.inv(G0) if f0.invert_robot else G0, se3.inv(C0) if f0.invert_sensor else C0,
+                                 setup=f0.setup, pairing="auto")
+    s = _scale(A, B, f0._cal.X[:3, :3])
+    rmed = float(np.median(np.linalg.norm(G[:, :3, 3], axis=1)))
+    smed = float(np.median(np.linalg.norm(C[:, :3, 3], axis=1)))
+    unit_flags, problems = [], []
+    rf = sf = 1.0
+    if mispaired:
+        pass                          # the scale of mispaired motions means nothing
+    elif 10 ** -3.5 < abs(s) < 10 ** -2.5:
+        unit_flags.append("--sensor-units mm")
+        sf = 1e-3
+        problems.append(f"your sensor translations look like millimetres read as metres: they are {1 / s:.0f} times "
+                        f"the robot's (median {smed:.3g} 'm' per camera pose); pass --sensor-units mm")
+    elif 10 ** 2.5 < abs(s) < 10 ** 3.5:
+        unit_flags.append("--robot-units mm")
+        rf = 1e-3
+        problems.append(f"your robot translations look like millimetres read as metres: they are {s:.0f} times "
+                        f"the sensor's (median {rmed:.3g} 'm' per robot pose); pass --robot-units mm")
+    elif rmed > MAX_PLAUSIBLE_M and smed > MAX_PLAUSIBLE_M:
+        unit_flags.append("--units mm")
+        rf = sf = 1e-3
+        problems.append(f"robot and sensor translations are implausibly large for metres (medians {rmed:.3g} and "
+                        f"{smed:.3g}); if the files are in millimetres, pass --units mm")
+    elif not 0.5 < s < 2.0:
+        problems.append(f"robot and sensor translations disagree in scale (sensor = {s:.3g} x robot): check the "
+                        "units of both files")
+    return s, unit_flags, rf, sf, problems
+
+
 def diagnose(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", method: str = "zhuang_roth",
              inverted_robot: bool = False, inverted_sensor: bool = False) -> DoctorReport:
     """Try the alternative conventions against the data; report what the data indicate.
@@ -276,8 +318,6 @@ def diagnose(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", method
     setup : the setup the user gave.
     inverted_robot, inverted_sensor : the inversions the user already asked for.
     """
-    from .motions import motions_from_poses
-
     setup = normalize_setup(setup)
     already = (bool(inverted_robot), bool(inverted_sensor))
     G = se3.check_poses(base_T_gripper, "base_T_gripper")
@@ -286,12 +326,20 @@ def diagnose(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", method
         raise HandEyeError(f"the doctor needs at least 3 stations with one robot and one sensor pose each "
                            f"(got {len(G)} and {len(C)})")
     problems, notes = [], []
+    n_given = len(G)
+    if n_given > MAX_STATIONS:        # the hypotheses are judged on evenly spaced stations
+        keep = np.unique(np.linspace(0, n_given - 1, MAX_STATIONS).round().astype(int))
+        notes.append(f"judged on {len(keep)} of the {n_given} stations, evenly spaced in the given order")
+        G_all, C_all, G, C = G, C, G[keep], C[keep]
+    else:
+        G_all, C_all = G, C
 
     # 1. pairing: motion angles agree in every interpretation of inversions, setup, file swap and
     # quaternion order (all orthogonal maps of the quaternion), so they test the pairing alone
     mismatch = _mismatch_deg(G[:, :3, :3], C[:, :3, :3])
     mispaired = mismatch > ANGLE_OK_DEG
-    shift = _shift(G, C) if mispaired else None
+    # a shift is a property of consecutive stations: tested on the first ones as given
+    shift = _shift(G_all[:SHIFT_STATIONS], C_all[:SHIFT_STATIONS]) if mispaired else None
     r_order = s_order = "as read"
     if mispaired:
         where = (f"sensor station k pairs with robot station k{shift[0]:+d} (median angle mismatch "
@@ -346,6 +394,12 @@ def diagnose(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", method
 
     try:
         hyps, fitting = solve_all(Gq, Cq)
+        units = _units(Gq, Cq, G, C, fitting, mispaired)
+        if units[2] != 1.0 or units[3] != 1.0:       # judge the conventions on the corrected units
+            G2, C2 = Gq.copy(), Cq.copy()
+            G2[:, :3, 3] *= units[2]
+            C2[:, :3, 3] *= units[3]
+            hyps, fitting = solve_all(G2, C2)
     except DegenerateMotionError as e:
         # the degeneracy (Lemma 2, judged against the noise) is the finding: no convention can fix it
         h0 = Hypothesis(setup, False, False, angle_mismatch_deg=mismatch, error=str(e)[:120])
@@ -353,41 +407,10 @@ def diagnose(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", method
         return DoctorReport(False, problems + [f"the motions do not determine X: {e}"], h0, [h0], float("nan"),
                             med[0], med[1], [], already, mispaired=mispaired)
 
-    # 4. units, with a fitting interpretation's rotation (rotations do not depend on units)
-    f0 = next(h for h in fitting if not h.swap) if any(not h.swap for h in fitting) else fitting[0]
-    G0, C0 = (Cq, Gq) if f0.swap else (Gq, Cq)
-    A, B, _ = motions_from_poses(se3.inv(G0) if f0.invert_robot else G0, se3.inv(C0) if f0.invert_sensor else C0,
-                                 setup=f0.setup, pairing="auto")
-    s = _scale(A, B, f0._cal.X[:3, :3])
+    s, unit_flags, _, _, unit_problems = units
+    problems += unit_problems
     rmed = float(np.median(np.linalg.norm(G[:, :3, 3], axis=1)))
     smed = float(np.median(np.linalg.norm(C[:, :3, 3], axis=1)))
-    unit_flags = []
-    rf = sf = 1.0
-    if mispaired:
-        pass                          # the scale of mispaired motions means nothing
-    elif 10 ** -3.5 < abs(s) < 10 ** -2.5:
-        unit_flags.append("--sensor-units mm")
-        sf = 1e-3
-        problems.append(f"your sensor translations look like millimetres read as metres: they are {1 / s:.0f} times "
-                        f"the robot's (median {smed:.3g} 'm' per camera pose); pass --sensor-units mm")
-    elif 10 ** 2.5 < abs(s) < 10 ** 3.5:
-        unit_flags.append("--robot-units mm")
-        rf = 1e-3
-        problems.append(f"your robot translations look like millimetres read as metres: they are {s:.0f} times "
-                        f"the sensor's (median {rmed:.3g} 'm' per robot pose); pass --robot-units mm")
-    elif rmed > MAX_PLAUSIBLE_M and smed > MAX_PLAUSIBLE_M:
-        unit_flags.append("--units mm")
-        rf = sf = 1e-3
-        problems.append(f"robot and sensor translations are implausibly large for metres (medians {rmed:.3g} and "
-                        f"{smed:.3g}); if the files are in millimetres, pass --units mm")
-    elif not 0.5 < s < 2.0:
-        problems.append(f"robot and sensor translations disagree in scale (sensor = {s:.3g} x robot): check the "
-                        "units of both files")
-    if rf != 1.0 or sf != 1.0:       # judge the conventions on the corrected units
-        G2, C2 = Gq.copy(), Cq.copy()
-        G2[:, :3, 3] *= rf
-        C2[:, :3, 3] *= sf
-        hyps, fitting = solve_all(G2, C2)
 
     def plausibility(h):
         return (h.in_view, h.mount_m <= MOUNT_MAX_M, h.facing)
