@@ -240,6 +240,14 @@ class Calibration:
         g = self.diagnostics
         lines.append(f"motions: angles {g.angle_min_deg:.1f}..{g.angle_max_deg:.1f} deg (median {g.angle_median_deg:.1f}), "
                      f"axis spread {g.axis_spread_deg:.1f} deg, largest angle between axes {g.max_axis_angle_deg:.1f} deg")
+        sc = getattr(g, "scale_check", None)
+        if sc and sc.get("scale") is not None:
+            sd = f" +- {sc['std']:.4f}" if sc.get("std") is not None else ""
+            lines.append(f"scale check: sensor translations {sc['scale']:.4f}{sd} x the robot's "
+                         f"({'consistent with 1' if sc['consistent'] else 'NOT 1: see the warning'})")
+        if getattr(g, "implausible", None):
+            lines.append("IMPLAUSIBLE: " + ", ".join(str(b.get("check")) for b in g.implausible)
+                         + " (the CLI exits with status 3 and withholds exports unless --force)")
         lines += self._extra_summary(d)
         lines += [f"WARNING: {w}" for w in self.warnings]
         return "\n".join(lines)
