@@ -371,6 +371,11 @@ def calibrate(
         diag.implausible.append({"check": "poor_fit", "reason": poor})
     _plausibility(diag, messages, fit, G[inl], C[inl], setup,
                   noise.subset(inl) if isinstance(noise, _refine.Noise) else noise, loss, estimate_scale, _refine)
+    # swapped files, repeated stations, single outlier stations: fits that hide a mistake
+    for check, m in diagnostics.station_warnings(G, Cs, X, setup, inliers=inl if robust else None):
+        messages.append(m)
+        if check in diagnostics.IMPLAUSIBLE_STATION_CHECKS:
+            diag.implausible.append({"check": check, "reason": m})
     if rf is not None:
         extra.update(covariance=rf.covariance, covariance_Z=rf.covariance_Z, noise=rf.noise,
                      noise_estimated=rf.noise_estimated, refined=True)
