@@ -227,7 +227,7 @@ def _stage_note(n: int, quiet: bool):
 
 def _run_calibrate(args) -> int:
     from .core import calibrate
-    from .io import result_dict, write_outputs
+    from .io import result_dict
 
     if args.images:
         return _run_calibrate_images(args)
@@ -265,6 +265,9 @@ def _frame_names(args, extra: dict, setup: str) -> dict:
     from .io.frames import check_frame_name
 
     names = dict(extra.get("frame_names") or {})
+    for role, frame in names.items():       # the TF frames a bag was read with
+        check_frame_name(frame, f"{'--robot-frames' if role in ('base', 'gripper') else '--sensor-frames'} "
+                                f"(a frame of the bag)")
     roles = {"--parent-frame": "gripper" if setup == "eye_in_hand" else "base", "--child-frame": "cam"}
     for flag, value in (("--parent-frame", args.parent_frame), ("--child-frame", args.child_frame)):
         if value is None:
@@ -323,7 +326,7 @@ def _write_outputs(data: dict, args, tree=None, *, protect, source=None) -> list
 
 
 def _run_calibrate_images(args) -> int:
-    from .io import result_dict, write_outputs
+    from .io import result_dict
     from .io.trajectories import read_stations
 
     if args.sensor or args.bag or args.sync:
@@ -455,7 +458,6 @@ def _run_resolve(args) -> int:
         read_poses,
         read_result,
         result_dict,
-        write_outputs,
     )
 
     cal = load_calibration(args.result)
