@@ -338,14 +338,9 @@ def _read_export(path: Path, fmt: str, which: str):
                 return p, c, T
         raise InputFileError(path, "no Node(arguments=[...]) in the launch file")
     if fmt in ("urdf", "xacro"):
-        import xml.etree.ElementTree as ET
+        from ._xml import parse_xml
 
-        if "<!DOCTYPE" in text or "<!ENTITY" in text:
-            raise InputFileError(path, "XML with a DOCTYPE or entities is refused (an export has neither)")
-        try:
-            root = ET.fromstring(text)
-        except ET.ParseError as e:
-            raise InputFileError(path, f"cannot parse XML: {e}") from None
+        root = parse_xml(text, path, "an export")
         origin = next(root.iter("origin"), None)
         if origin is None:
             raise InputFileError(path, "no <origin> element")

@@ -323,18 +323,12 @@ def read_visp_camera_xml(path, text: str | None = None, *, camera: str | None = 
     ``ProjWithKannalaBrandtDistortion`` has no radial-tangential equivalent and is refused.
     ``camera`` picks a ``<camera>`` by ``<name>`` when the file holds several.
     """
-    import xml.etree.ElementTree as ET
-
+    from ..io._xml import parse_xml
     from ..io.poses import read_text
 
     path = Path(path)
     text = read_text(path) if text is None else text
-    if "<!DOCTYPE" in text or "<!ENTITY" in text:
-        raise InputFileError(path, "XML with a DOCTYPE or entities is refused (a ViSP camera file has neither)")
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as e:
-        raise InputFileError(path, f"cannot parse XML: {e}") from None
+    root = parse_xml(text, path, "a ViSP camera file")
     cams = root.findall(".//camera") if root.tag != "camera" else [root]
     if not cams:
         raise InputFileError(path, "no <camera> element (expected ViSP's vpXmlParserCamera layout)")
