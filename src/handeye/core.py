@@ -525,7 +525,10 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
             rs = _refine.refine(G, C, fit["X"], fit["Z"], setup=setup,
                                 noise=noise, loss=loss, estimate_scale=True, scale0=1.0)
             s, sd, how = rs.scale, rs.scale_std, "maximum likelihood with X and Z"
-            dof = rs.noise.get("dof") if rs.noise_estimated else None
+            # the scale's own effective dof (Satterthwaite): with few stations its std rests on
+            # far fewer residuals than the total dof, and the total made 4-6 % of clean 4-6-station
+            # data sets fail a 0.1 % test
+            dof = rs.noise.get("dof_effective", {}).get("scale", rs.noise.get("dof")) if rs.noise_estimated else None
         else:
             s, sd = _closed_form_scale(fit["A"], fit["B"], fit["pairs"], fit["X"][:3, :3], len(G), _refine)
             how, dof = "least squares on the motions, jackknife over stations", len(G) - 1

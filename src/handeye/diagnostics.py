@@ -315,7 +315,8 @@ def scale_check(factor: float, factor_std: float | None, *, how: str, dof: int |
     """
     from scipy.stats import norm, t as student
 
-    z = float(norm.isf(SCALE_ALPHA / 2) if dof is None else student.isf(SCALE_ALPHA / 2, max(int(dof), 1)))
+    finite_dof = dof is not None and np.isfinite(dof)
+    z = float(student.isf(SCALE_ALPHA / 2, max(float(dof), 1.0)) if finite_dof else norm.isf(SCALE_ALPHA / 2))
     scale = 1.0 / factor
     std = None if factor_std is None else float(factor_std) / factor**2
     dev = scale - 1.0

@@ -735,7 +735,7 @@ def refine(
         Mk = _component_matrices(kind, Jg, Js)
         F, A, _, B = _reml_terms(Mk, J, Pinv, w, with_B=True)
         active = theta > 4 * floors
-        blocks = [slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)]
+        blocks = [slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)] + ([slice(12, 13)] if estimate_scale else [])
         nu = satterthwaite_dof(cov, A, F, active, blocks)
         if small_sample:
             cov = kenward_roger(cov, A, B, F, active)
@@ -757,7 +757,8 @@ def refine(
                 "level": "estimated from the residuals (restricted maximum likelihood)",
                 "dof": int(dof),
                 "dof_effective": {"X_rotation": nu[0], "X_translation": nu[1],
-                                  "Z_rotation": nu[2], "Z_translation": nu[3]},
+                                  "Z_rotation": nu[2], "Z_translation": nu[3],
+                                  **({"scale": nu[4]} if estimate_scale else {})},
                 "sigmas": {name: float(v) for name, v in zip(_COMPONENT_NAMES[kind], sig)},
                 "sigmas_std": {name: float(np.sqrt(vt) / (2 * v)) if a else None
                                for name, v, vt, a in zip(_COMPONENT_NAMES[kind], sig, var_theta, active)},
