@@ -477,6 +477,11 @@ def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, l
 GIVEN_NOISE_ALPHA = 1e-6
 
 
+#: Below this many stations the scale check's std is the larger of the maximum-likelihood one
+#: and the jackknife over stations (see :func:`_plausibility`).
+SCALE_JACKKNIFE_BELOW = 10
+
+
 def _closed_form_scale(A, B, pairs, R_X, n, _refine) -> tuple[float, float | None]:
     """Scale of Shiu & Ahmad's translation equations (:func:`handeye.refine.solve_translation_and_scale`)
     with a jackknife standard deviation over the stations (the all-pairs motions are correlated,
@@ -529,6 +534,13 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
             # far fewer residuals than the total dof, and the total made 4-6 % of clean 4-6-station
             # data sets fail a 0.1 % test
             dof = rs.noise.get("dof_effective", {}).get("scale", rs.noise.get("dof")) if rs.noise_estimated else None
+            if rs.noise_estimated and len(G) < SCALE_JACKKNIFE_BELOW and fit.get("A") is not None:
+                # with few stations the estimated noise model understates the scale's std (its
+                # z-scores had std 1.8 at 5-6 stations); the model-free jackknife over stations
+                # does not, so the check only fires when both say the scale is off
+                _, sd_jk = _closed_form_scale(fit["A"], fit["B"], fit["pairs"], fit["X"][:3, :3], len(G), _refine)
+                if sd_jk is not None and sd_jk > sd:
+                    sd, dof, how = sd_jk, len(G) - 1, how + " (std: jackknife over stations)"
         else:
             s, sd = _closed_form_scale(fit["A"], fit["B"], fit["pairs"], fit["X"][:3, :3], len(G), _refine)
             how, dof = "least squares on the motions, jackknife over stations", len(G) - 1
