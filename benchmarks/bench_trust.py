@@ -276,7 +276,10 @@ on the contaminated data for comparison.
 ### Scale check ({t4 - t3:.0f} s)
 
 The sensor-to-robot translation scale is estimated with every calibration (maximum likelihood
-with X and Z) and flagged when it differs from 1 by more than 1 % and beyond its 99.9 % interval.
+with X and Z) and flagged when it differs from 1 by more than 1 % and beyond its 99.9 % interval
+(Student's t on the scale's effective dof; below 10 stations the std is the larger of the
+maximum-likelihood one and the jackknife over stations, which the estimated noise model
+understates there: fewer false alarms at 4-6 stations, less power at 8).
 Arm protocol; the target's scale is off by the given amount (`target_scale`).
 
 {table(["N", "target scale error", "data sets", "fired", "mean estimated scale", "std"], sc)}
