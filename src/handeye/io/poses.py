@@ -169,19 +169,26 @@ def _number(tok: str, path, line, col) -> float:
     return v
 
 
-def _value(v, path, where: str, key) -> float:
-    """A number from a parsed JSON/YAML document (bool and strings refused, overflow caught)."""
+def finite_number(v, path, label: str) -> float:
+    """A finite float from a parsed value or a text field (bool and other types refused, overflow
+    caught), or an :class:`InputFileError` that starts with ``label`` (where the value stood)."""
+    shown = v.strip() if isinstance(v, str) else v
     if isinstance(v, str) and v.strip() and _is_number(v):
-        v = float(v)        # YAML 1.1 reads 1e-05 (no dot) as a string
+        v = float(v)        # YAML 1.1 reads 1e-05 (no dot) as a string; XML fields are text
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputFileError(path, f"{where}, {key}: {v!r:.60} is not a number")
+        raise InputFileError(path, f"{label} {shown!r:.60} is not a number")
     try:
         f = float(v)
     except OverflowError:
-        raise InputFileError(path, f"{where}, {key}: {str(v)[:20]}... ({len(str(v))} digits) is too large") from None
+        raise InputFileError(path, f"{label} {str(v)[:20]}... ({len(str(v))} digits) is too large") from None
     if not np.isfinite(f):
-        raise InputFileError(path, f"{where}, {key}: {v!r} is not a finite number")
+        raise InputFileError(path, f"{label} {shown!r} is not a finite number")
     return f
+
+
+def _value(v, path, where: str, key) -> float:
+    """A number from a parsed JSON/YAML document (:func:`finite_number`)."""
+    return finite_number(v, path, f"{where}, {key}:")
 
 
 def _directives(comment: str, found: dict) -> None:

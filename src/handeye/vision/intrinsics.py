@@ -324,7 +324,7 @@ def read_visp_camera_xml(path, text: str | None = None, *, camera: str | None = 
     ``camera`` picks a ``<camera>`` by ``<name>`` when the file holds several.
     """
     from ..io._xml import parse_xml
-    from ..io.poses import read_text
+    from ..io.poses import finite_number, read_text
 
     path = Path(path)
     text = read_text(path) if text is None else text
@@ -342,13 +342,7 @@ def read_visp_camera_xml(path, text: str | None = None, *, camera: str | None = 
         txt = el.findtext(tag)
         if txt is None:
             raise InputFileError(path, f"{where}: missing <{tag}>")
-        try:
-            v = float(txt)
-        except ValueError:
-            raise InputFileError(path, f"{where}: <{tag}> {txt.strip()!r} is not a number") from None
-        if not np.isfinite(v):
-            raise InputFileError(path, f"{where}: <{tag}> {txt.strip()!r} is not a finite number")
-        return v
+        return finite_number(txt, path, f"{where}: <{tag}>")
 
     models = {(m.findtext("type") or "").strip(): m for m in cam.findall("model")}
     unknown = [t for t in models if t not in VISP_MODELS]
