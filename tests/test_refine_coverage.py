@@ -183,3 +183,87 @@ def test_column_form_of_the_reml_terms_equals_the_component_matrices(kind, rng, 
     monkeypatch.setattr(R.variance, "TERMS_BLOCK", 5)        # several blocks
     for a, b in zip(R._reml_terms(Mk, J, W, w, with_B=True), R.variance._reml_terms_columns(E, Jall, J, W, w, with_B=True)):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-11 * np.abs(a).max())
+
+
+def _linearized_reml(rng, n, kind="auto"):
+    """A fixed linearization (the truth's Jacobians, noisy residuals) and the REML pieces."""
+    st = simulate.add_noise(rng, simulate.stations(rng, n), **PLAIN)
+    J, Jg, Js = R.station_jacobians(st.base_T_gripper, st.cam_T_target, st.X, st.Z)
+    r = R.station_residuals(st.base_T_gripper, st.cam_T_target, st.X, st.Z)
+    E = R.variance.component_columns(kind)
+    Jall = np.concatenate([Jg, Js], -1)
+    return E, Jall, r, J
+
+
+def _iterate(step, E, Jall, r, J, theta, its):
+    V = R.variance
+    w = np.ones(len(J))
+    floor = np.full(len(theta), 1e-24)
+    out = [theta]
+    for _ in range(its):
+        P = np.linalg.inv(V.component_covariance(theta, E, Jall))
+        theta = step(E, Jall, r, J, P, w, theta, floor)
+        out.append(theta)
+    return out
+
+
+def test_reml_newton_step_reaches_the_fixed_point_of_fisher_scoring_at_newtons_rate():
+    """At one linearization, the average-information / observed-information Newton step of the
+    refinement converges to the point Fisher scoring converges to (the REML estimate; on the
+    components' flat ridge the same least-norm point), and gets there quadratically: Newton's last
+    steps are at rounding, scoring's 40th still far from it."""
+    V = R.variance
+    rng = seeded(61)
+    E, Jall, r, J = _linearized_reml(rng, 10)
+    def scoring(E, Ja, r, J, P, w, t, f):
+        # Fisher scoring on the residuals of the weighted least squares (J^T W r = 0, where its
+        # r^T W M_k W r is the REML score's r^T Pi M_k Pi r)
+        p = J.shape[-1]
+        WJ = P @ J
+        beta = np.linalg.solve(J.reshape(-1, p).T @ WJ.reshape(-1, p), WJ.reshape(-1, p).T @ r.reshape(-1))
+        return V._reml_step_columns(E, Ja, r - J @ beta, J, P, w, f)
+
+    fisher = _iterate(scoring, E, Jall, r, J, np.full(len(E), 1e-6), 300)
+    ref = fisher[-1]
+    # from within 30 % of it (far from the optimum the refinement falls back to scoring steps)
+    newton = _iterate(lambda *a: V._reml_newton_step_columns(*a)[0], E, Jall, r, J,
+                      ref * rng.uniform(0.7, 1.3, len(ref)), 12)
+    # the same residual covariances (what X, Z and their covariance depend on) and components
+    S_f = V.component_covariance(ref, E, Jall)
+    S_n = V.component_covariance(newton[-1], E, Jall)
+    np.testing.assert_allclose(S_n, S_f, rtol=0, atol=1e-7 * np.abs(S_f).max())
+    # (scoring's point on the flat ridge wanders by rounding amplified along it, about 1e-5)
+    np.testing.assert_allclose(newton[-1], ref, rtol=0, atol=1e-4 * ref.max())
+    # Newton's last steps are at rounding; scoring's after 40 steps are not
+    assert np.max(np.abs(newton[-1] - newton[-2])) < 1e-10 * ref.max()
+    assert np.max(np.abs(fisher[40] - fisher[39])) > 100 * np.max(np.abs(newton[-1] - newton[-2]))
+
+
+def test_newton_step_takes_no_step_along_components_the_data_cannot_tell_apart():
+    """Eye-in-hand, isotropic robot translation noise and sensor lateral + depth noise of equal
+    size give the same residual covariance (an exactly flat direction of the REML likelihood): the
+    step leaves the least-norm point of that ridge where it is, so rounding is not amplified."""
+    V = R.variance
+    rng = seeded(62)
+    E, Jall, r, J = _linearized_reml(rng, 12)
+    F = V._reml_terms_columns(E, Jall, J, np.linalg.inv(V.component_covariance(np.full(len(E), 1e-6), E, Jall)),
+                              np.ones(len(J)))[0]
+    d = np.sqrt(np.diag(F))
+    lam = np.linalg.eigvalsh(F / np.outer(d, d))
+    assert lam[0] < V.NULL_INFORMATION * lam[-1]              # the flat direction exists
+    its = _iterate(lambda *a: V._reml_newton_step_columns(*a)[0], E, Jall, r, J, np.full(len(E), 1e-6), 15)
+    last = np.array(its[-4:])
+    assert np.ptp(last, axis=0).max() < 1e-9 * last.max()     # converged, no wandering along the ridge
+
+
+def test_refinement_with_estimated_noise_converges_in_few_iterations():
+    """The arm + PnP data at 6-10 stations (nearly confounded components) took 40 or more
+    iterations with Fisher scoring alone; the Newton steps take a few."""
+    rng = seeded(63)
+    for n in (6, 8, 10):
+        st = simulate.add_pnp_noise(rng, simulate.arm_stations(rng, n), sensor_rot=np.radians(0.05), sensor_trans=2e-4)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            c = handeye.calibrate(st.base_T_gripper, st.cam_T_target, refine=False)
+        rf = R.refine(st.base_T_gripper, st.cam_T_target, c.X, c.Z)
+        assert rf.converged and rf.n_iterations <= 25, (n, rf.n_iterations)

@@ -16,7 +16,7 @@ from .variance import (
     _COMPONENTS,
     _evaluate,
     _factor,
-    _reml_step_columns,
+    _reml_newton_step_columns,
     _reml_terms_columns,
     component_columns,
     component_covariance,
@@ -285,25 +285,32 @@ def refine(
             w = _robust_weights(_quad(r, Pinv), loss)
             ev0 = _evaluate(S0, r, J, w, factored=f0)
             try:
-                new = _reml_step_columns(E, Jall, r, J, Pinv, w, floors, WJ=ev0["WJ"], H=ev0["H"])
+                steps = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, WJ=ev0["WJ"], H=ev0["H"])
             except ValueError:
                 # the scoring step broke down: components driven to their floors made the weights
                 # overflow (the noise model is not identifiable from these stations)
                 raise HandEyeError(
                     f"the noise model cannot be estimated from these {n} stations (its variance components "
                     "collapse); give the noise model or record more stations") from None
-            # safeguards of the scoring step: no component changes by more than a factor 100 in
-            # one step (a component driven to its floor at once makes the next weights extreme),
-            # and the step is halved (geometrically) until the restricted likelihood does not drop
-            new = np.clip(new, theta / 100.0, theta * 100.0)
+            # safeguards: no component changes by more than a factor 100 in one step (a component
+            # driven to its floor at once makes the next weights extreme), and the step is shortened
+            # until the restricted likelihood does not drop.  Of the Newton step (fast near the
+            # optimum) and the Fisher-scoring step (robust far from it) the one whose full step
+            # rises more is taken; when neither rises, the scoring step is halved geometrically
             l0 = ev0["loglik"]
-            ev = None
-            for _ in range(20):
-                ev = _evaluate(component_covariance(new, E, Jall), r, J, w)
-                if ev is not None and ev["loglik"] >= l0 - 1e-9 * abs(l0):
-                    break
-                ev = None
-                new = np.sqrt(new * theta)
+            cands = [np.clip(c, theta / 100.0, theta * 100.0) for c in steps]
+            evs = [_evaluate(component_covariance(c, E, Jall), r, J, w) for c in cands]
+            lls = [-np.inf if e is None else e["loglik"] for e in evs]
+            best = int(np.argmax(lls))
+            new, ev = cands[best], evs[best]
+            if not lls[best] >= l0 - 1e-9 * abs(l0):
+                new = np.sqrt(cands[1] * theta)
+                for _ in range(19):
+                    ev = _evaluate(component_covariance(new, E, Jall), r, J, w)
+                    if ev is not None and ev["loglik"] >= l0 - 1e-9 * abs(l0):
+                        break
+                    ev = None
+                    new = np.sqrt(new * theta)
             # change relative to the largest component of the same unit (rad^2 or m^2)
             unit = np.array([idx[0] < 3 for _, idx in _COMPONENTS[kind]])
             ref = np.where(unit, new[unit].max(), new[~unit].max() if (~unit).any() else 1.0)

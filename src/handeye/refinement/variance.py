@@ -198,6 +198,90 @@ def _reml_step_columns(E, Jall, r, J, P, w, floor, WJ=None, H=None):
     return _scoring_solve(F, E @ np.sum(y * y, 0), floor)
 
 
+def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None):
+    """One Newton step of the REML equations with the average information (AI-REML: Gilmour,
+    Thompson & Cullis 1995, Biometrics 51, eq. (9); Johnson & Thompson 1995), from the columns of
+    ``J_all``.
+
+    With ``Pi`` the projection of :func:`_reml_terms` and ``F`` its trace matrix, the REML score
+    is ``1/2 (g - F theta)`` with ``g_k = r^T Pi M_k Pi r`` (``tr(Pi M_k) = (F theta)_k`` because
+    ``Pi Sigma Pi = Pi``) and the average of the observed and the expected information is
+    ``1/2 AI``, ``AI_kl = v_k^T Pi v_l``, ``v_k = M_k Pi r`` (``M_ik = J_all,i[:, S_k] J_all,i[:, S_k]^T``,
+    so ``v_ik = J_all,i (E_k * J_all,i^T (Pi r)_i)``: K vectors of length 6 N, nothing per station
+    is squared).  The step solves ``AI (theta' - theta) = g - F theta`` with ``theta' >= floor``
+    by the non-negative least squares of :func:`_newton_solve`; its fixed points are those of
+    Fisher scoring (:func:`_reml_step_columns`: the score vanishes on the free components and
+    points below on those at the floor), reached at Newton's rate instead of the linear rate of
+    scoring, which at 6-10 stations with nearly confounded components contracts by only about
+    0.75 per iteration (40 iterations where this takes 5-8).
+
+    Returns the Newton step and the Fisher-scoring step (:func:`_scoring_solve` of ``F theta = g``),
+    the fallback when the Newton step does not raise the restricted likelihood."""
+    p = J.shape[-1]
+    K = E.shape[0]
+    Pw = P * w[:, None, None]
+    if WJ is None:
+        WJ = Pw @ J
+    if H is None:
+        H = J.reshape(-1, p).T @ WJ.reshape(-1, p)
+    F, _, Hinv = _reml_terms_columns(E, Jall, J, P, w, WJ=WJ, H=H)
+    WJf = WJ.reshape(-1, p)
+    b = WJf.T @ r.reshape(-1)
+    Pir = (Pw @ r[:, :, None])[:, :, 0] - (WJ @ (Hinv @ b))                  # Pi r  (N, 6)
+    y = (np.swapaxes(Jall, -1, -2) @ Pir[:, :, None])[:, :, 0]              # (N, 12)
+    g = E @ np.sum(y * y, 0)
+    V = (Jall[None] @ (E[:, None, :] * y[None])[..., None])[..., 0]        # v_k (K, N, 6)
+    WV = (Pw[None] @ V[..., None])[..., 0]                                  # (K, N, 6)
+    JWV = WV.reshape(K, -1) @ J.reshape(-1, p)                              # J^T W v_k  (K, p)
+    AI = WV.reshape(K, -1) @ V.reshape(K, -1).T - JWV @ Hinv @ JWV.T
+    AI = 0.5 * (AI + AI.T)
+    return _newton_solve(F, AI, g - F @ theta, theta, floor), _scoring_solve(F, g, floor)
+
+
+#: Directions of the variance components whose REML information (the eigenvalues of the
+#: diagonally scaled ``F``) is below this fraction of the largest are not identifiable: the data
+#: cannot tell the components apart along them (e.g. isotropic robot translation noise against
+#: lateral plus depth sensor translation noise, eye-in-hand, whose residual covariances are equal).
+NULL_INFORMATION = 1e-9
+
+
+def _newton_solve(F, AI, score, theta, floor):
+    """``theta' >= floor`` from the Newton equations ``M (theta' - theta) = score`` (``score`` =
+    ``g - F theta``, twice the REML score), by non-negative least squares in the metric of ``M``.
+
+    ``M`` is twice the observed information, ``2 AI - F``, where it is positive definite on the
+    identifiable directions (near the optimum), and the average information ``AI`` otherwise
+    (always positive semi-definite).  Along the directions that :data:`NULL_INFORMATION` calls
+    not identifiable the likelihood is flat (the score is zero there up to rounding), so no step
+    is stepped along them: ``M`` is made stiff there, and the components are put where Fisher
+    scoring puts them, at the least-norm point of the flat ridge in the scaled coordinates (zero
+    coordinate along it).  Without that, rounding in the score would be amplified along them and
+    the components would wander along a ridge that changes no residual covariance."""
+    from scipy.optimize import nnls
+
+    d = np.sqrt(np.clip(np.diag(F), 1e-300, None))
+    dd = np.outer(d, d)
+    lamF, VF = np.linalg.eigh(0.5 * (F + F.T) / dd)
+    null = lamF < NULL_INFORMATION * max(lamF[-1], 1e-300)
+    Pn = VF[:, null] @ VF[:, null].T                              # projector on the flat directions
+    Q = np.eye(len(theta)) - Pn
+    sn = Q @ (score / d)
+    top = max(lamF[-1], 1e-300)
+    for Mn in ((2.0 * AI - F) / dd, AI / dd):
+        Mq = Q @ (0.5 * (Mn + Mn.T)) @ Q
+        lam, V = np.linalg.eigh(Mq + top * Pn)
+        if lam[0] > 1e-10 * lam[-1]:
+            break
+    lam = np.clip(lam, 1e-10 * max(lam[-1], 1e-300), None)
+    U = np.sqrt(lam)[:, None] * V.T                                  # Mq + top Pn = U^T U
+    # along the flat directions: the point Fisher scoring (:func:`_scoring_solve`) takes, the
+    # least-norm one in the scaled coordinates, which does not depend on the start
+    x0 = Q @ (theta * d)
+    y = U @ x0 + (V.T @ sn) / np.sqrt(lam)                           # U^T (U x0 + ...) = M x0 + score
+    x, _ = nnls(U, y)
+    return np.maximum(x / d, floor)
+
+
 def kenward_roger(cov: np.ndarray, A: np.ndarray, B: np.ndarray, F: np.ndarray, active: np.ndarray) -> np.ndarray:
     """Small-sample adjusted covariance of the fitted parameters when the noise is estimated.
 
