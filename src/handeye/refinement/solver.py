@@ -39,6 +39,13 @@ NOISE_MODELS = KINDS
 ROBUST_RADIUS = float(np.sqrt(12.5916))
 
 
+#: While the variance components still change by more than this (relative to the largest of their
+#: unit) per iteration, each iteration tries the Fisher-scoring step besides the Newton step and
+#: takes the one that raises the restricted likelihood more (Newton's quadratic model is reliable
+#: only near the optimum); nearer, the Newton step alone (scoring when it fails).
+NEAR_OPTIMUM = 1e-2
+
+
 #: With a robust loss, the variance components are updated this many times, then frozen.
 ROBUST_NOISE_UPDATES = 10
 
@@ -272,7 +279,7 @@ def refine(
     w = np.ones(n)
     converged = False
     it = 0
-    dtheta = 0.0
+    dtheta = np.inf
     for it in range(1, max_iterations + 1):
         if not given and (noise_updates is None or it <= noise_updates):
             # one REML (Fisher-scoring) step of the variance components at the current
@@ -282,7 +289,7 @@ def refine(
             S0 = component_covariance(theta, E, Jall)
             f0 = _factor(S0)
             Pinv = inverse(S0, f0)
-            w = _robust_weights(_quad(r, Pinv), loss)
+            w = np.ones(n) if loss == "linear" else _robust_weights(_quad(r, Pinv), loss)
             ev0 = _evaluate(S0, r, J, w, factored=f0)
             try:
                 steps = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, WJ=ev0["WJ"], H=ev0["H"])
@@ -299,8 +306,13 @@ def refine(
             # rises more is taken; when neither rises, the scoring step is halved geometrically
             l0 = ev0["loglik"]
             cands = [np.clip(c, theta / 100.0, theta * 100.0) for c in steps]
-            evs = [_evaluate(component_covariance(c, E, Jall), r, J, w) for c in cands]
-            lls = [-np.inf if e is None else e["loglik"] for e in evs]
+            evs = [_evaluate(component_covariance(cands[0], E, Jall), r, J, w), None]
+            lls = [-np.inf if evs[0] is None else evs[0]["loglik"], -np.inf]
+            if dtheta > NEAR_OPTIMUM or not lls[0] >= l0 - 1e-9 * abs(l0):
+                # far from the optimum (the last step changed a component by more than
+                # NEAR_OPTIMUM of the largest), or the Newton step failed: try scoring as well
+                evs[1] = _evaluate(component_covariance(cands[1], E, Jall), r, J, w)
+                lls[1] = -np.inf if evs[1] is None else evs[1]["loglik"]
             best = int(np.argmax(lls))
             new, ev = cands[best], evs[best]
             if not lls[best] >= l0 - 1e-9 * abs(l0):
@@ -322,8 +334,7 @@ def refine(
             Pinv = inverse(covs(Jg, Js, theta))
             dtheta = 0.0
             ev = None
-        d2 = _quad(r, Pinv)
-        w = _robust_weights(d2, loss)
+        w = np.ones(n) if loss == "linear" else _robust_weights(_quad(r, Pinv), loss)
         if ev is not None and loss == "linear":
             H, g = ev["H"], ev["b"]
         else:

@@ -165,10 +165,10 @@ def _reml_terms_columns(E, Jall, J, P, w, with_B=False, WJ=None, H=None):
         U = np.swapaxes(Ja, -1, -2) @ WJall                       # (n_b, 12, 12), symmetric
         Y = np.swapaxes(WJall, -1, -2) @ J[b]                     # (n_b, 12, p)
         Ur = U.reshape(nb, 144)
-        UU += (Ur * Ur).sum(0).reshape(12, 12)
+        UU += np.einsum("ni,ni->i", Ur, Ur).reshape(12, 12)
         YH = (Y.reshape(-1, p) @ Hinv).reshape(Y.shape)
         Q = YH @ np.swapaxes(Y, -1, -2)                           # (n_b, 12, 12), symmetric
-        UQ += (Ur * Q.reshape(nb, 144)).sum(0).reshape(12, 12)
+        UQ += np.einsum("ni,ni->i", Ur, Q.reshape(nb, 144)).reshape(12, 12)
         for c in range(12):
             Zc[c] += Y[:, c, :].T @ Y[:, c, :]                     # sum_n Y[c]^T Y[c]
         if with_B:
