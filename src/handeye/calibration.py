@@ -415,12 +415,18 @@ def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, l
         if not diag.degeneracy["determined"]:
             raise diagnostics.degenerate_error(diag.degeneracy)
     rf = None
+    n_motions = len(m)
+    # the motions are kept for the closed-form scale check and its jackknife (the refined fit
+    # needs them only with few stations); freed before the refinement otherwise: with many
+    # stations their explicit (strided) stacks are a large part of the memory
+    keep = m if not refine or len(Gi) < SCALE_JACKKNIFE_BELOW else None
+    del m, Zi, rvec, Cs
     if refine:
         sub = noise.subset(inl)
         rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss,
                             estimate_scale=estimate_scale, scale0=s)
         X, Z, s = rf.X, rf.Z, rf.scale
-    return {"X": X, "Z": Z, "scale": s, "rf": rf, "diag": diag, "n_motions": len(m), "motions": m,
+    return {"X": X, "Z": Z, "scale": s, "rf": rf, "diag": diag, "n_motions": n_motions, "motions": keep,
             "warnings": list(dict.fromkeys(diag.warnings))}
 
 

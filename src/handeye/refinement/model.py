@@ -77,8 +77,11 @@ def station_jacobians(base_T_gripper, cam_T_target, X, Z, *, setup: str = "eye_i
     return _jacobians(P, C, X, Z, scale, setup, estimate_scale)[:3]
 
 
-def _jacobians(P, C, X, Z, s, setup, estimate_scale, cache=None):
-    """Jacobians (3) ``(N, 6, p)`` and (4) ``(N, 6, 6)`` twice, and the residuals (2)."""
+def _jacobians(P, C, X, Z, s, setup, estimate_scale, cache=None, stacked=False):
+    """Jacobians (3) ``(N, 6, p)`` and (4) ``(N, 6, 6)`` twice, and the residuals (2).
+
+    ``stacked``: (4) as one array ``[J_robot | J_sensor]`` ``(N, 6, 12)`` instead of two (what the
+    variance components are columns of; one array per station instead of three)."""
     r, phi, q, tZi, RPX = cache if cache is not None else _residuals(P, C, X, Z, s)
     n = len(P)
     RP = P[:, :3, :3]
@@ -91,8 +94,8 @@ def _jacobians(P, C, X, Z, s, setup, estimate_scale, cache=None):
     J[:, 3:, 9:12] = -np.eye(3)
     if estimate_scale:
         J[:, 3:, 12] = (RPX @ C[:, :3, 3:4])[:, :, 0]
-    Jg = np.zeros((n, 6, 6))
-    Js = np.zeros((n, 6, 6))
+    Jn = np.zeros((n, 6, 12))
+    Jg, Js = Jn[:, :, :6], Jn[:, :, 6:]
     if setup == "eye_in_hand":
         Jg[:, :3, :3] = Jli @ RP
         Jg[:, 3:, :3] = -RP @ se3.skew(q)
@@ -103,7 +106,9 @@ def _jacobians(P, C, X, Z, s, setup, estimate_scale, cache=None):
         Jg[:, 3:, 3:] = -RP
     Js[:, :3, :3] = Jli @ RPX
     Js[:, 3:, 3:] = s * RPX
-    return J, Jg, Js, r
+    if stacked:
+        return J, Jn, r
+    return J, np.ascontiguousarray(Jg), np.ascontiguousarray(Js), r
 
 
 def _quad(r: np.ndarray, P: np.ndarray) -> np.ndarray:

@@ -251,7 +251,8 @@ def refine(
         return f[0]
 
     cache = _residuals(P, C, X, Z, s)
-    J, Jg, Js, r = _jacobians(P, C, X, Z, s, setup, estimate_scale, cache)
+    J, Jall, r = _jacobians(P, C, X, Z, s, setup, estimate_scale, cache, stacked=True)
+    Jg, Js = Jall[:, :, :6], Jall[:, :, 6:]
     if basis is not None:
         J = J @ basis
     theta = None
@@ -285,7 +286,6 @@ def refine(
             # one REML (Fisher-scoring) step of the variance components at the current
             # linearization, then a Gauss-Newton step with the new weights: the two converge
             # together, so the result does not depend on where X started.
-            Jall = np.concatenate([Jg, Js], -1)
             S0 = component_covariance(theta, E, Jall)
             f0 = _factor(S0)
             Pinv = inverse(S0, f0)
@@ -315,6 +315,9 @@ def refine(
                 lls[1] = -np.inf if evs[1] is None else evs[1]["loglik"]
             best = int(np.argmax(lls))
             new, ev = cands[best], evs[best]
+            del evs, ev0, steps, S0, f0         # (N, 6, 6) and (N, 6, 12) arrays: keep only the step taken
+            if ev is not None:
+                ev.pop("WJ")
             if not lls[best] >= l0 - 1e-9 * abs(l0):
                 new = np.sqrt(cands[1] * theta)
                 for _ in range(19):
@@ -352,7 +355,8 @@ def refine(
         if estimate_scale:
             s = s + delta[12]
         cache = _residuals(P, C, X, Z, s)
-        J, Jg, Js, r = _jacobians(P, C, X, Z, s, setup, estimate_scale, cache)
+        J, Jall, r = _jacobians(P, C, X, Z, s, setup, estimate_scale, cache, stacked=True)
+        Jg, Js = Jall[:, :, :6], Jall[:, :, 6:]
         if basis is not None:
             J = J @ basis
         step = float(np.max(np.abs(delta[:12]) / (1.0 + np.abs(np.concatenate([X[:3, 3], Z[:3, 3]])).max())))
@@ -381,7 +385,6 @@ def refine(
     if given:
         desc = {"model": "given", "level": "given", "pose_noise": noise.to_dict()}
     else:
-        Jall = np.concatenate([Jg, Js], -1)
         F, A, _, B = _reml_terms_columns(E, Jall, J, Pinv, w, with_B=True)
         active = theta > 4 * floors
         blocks = [slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)] + ([slice(12, 13)] if estimate_scale else [])

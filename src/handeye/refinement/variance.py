@@ -135,7 +135,7 @@ def component_covariance(theta, E, Jall) -> np.ndarray:
 
 
 #: Stations per block of the column-form sums (bounds the memory of the per-station 12 x 12 terms).
-TERMS_BLOCK = 1 << 16
+TERMS_BLOCK = 1 << 14
 
 
 def _reml_terms_columns(E, Jall, J, P, w, with_B=False, WJ=None, H=None):
@@ -230,8 +230,11 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     Pir = (Pw @ r[:, :, None])[:, :, 0] - (WJ @ (Hinv @ b))                  # Pi r  (N, 6)
     y = (np.swapaxes(Jall, -1, -2) @ Pir[:, :, None])[:, :, 0]              # (N, 12)
     g = E @ np.sum(y * y, 0)
-    V = (Jall[None] @ (E[:, None, :] * y[None])[..., None])[..., 0]        # v_k (K, N, 6)
-    WV = (Pw[None] @ V[..., None])[..., 0]                                  # (K, N, 6)
+    V = np.empty((K,) + Pir.shape)                                          # v_k (K, N, 6)
+    WV = np.empty_like(V)
+    for k in range(K):                  # per component: (N, 12) temporaries, not (K, N, 12)
+        V[k] = (Jall @ (E[k] * y)[:, :, None])[:, :, 0]
+        WV[k] = (Pw @ V[k][:, :, None])[:, :, 0]
     JWV = WV.reshape(K, -1) @ J.reshape(-1, p)                              # J^T W v_k  (K, p)
     AI = WV.reshape(K, -1) @ V.reshape(K, -1).T - JWV @ Hinv @ JWV.T
     AI = 0.5 * (AI + AI.T)
@@ -352,7 +355,7 @@ def _evaluate(S, r, J, w, factored=None):
     p = J.shape[-1]
     Pr = (Pinv @ r[:, :, None])[:, :, 0]
     d2 = np.sum(r * Pr, -1)
-    WJ = (Pinv * w[:, None, None]) @ J
+    WJ = (Pinv @ J) if np.all(w == 1.0) else (Pinv * w[:, None, None]) @ J
     H = J.reshape(-1, p).T @ WJ.reshape(-1, p)
     b = WJ.reshape(-1, p).T @ r.reshape(-1)
     sign, logdetH = np.linalg.slogdet(H)
