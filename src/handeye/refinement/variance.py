@@ -215,8 +215,10 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     scoring, which at 6-10 stations with nearly confounded components contracts by only about
     0.75 per iteration (40 iterations where this takes 5-8).
 
-    Returns the Newton step and the Fisher-scoring step (:func:`_scoring_solve` of ``F theta = g``),
-    the fallback when the Newton step does not raise the restricted likelihood."""
+    Returns the Newton step and the Fisher-scoring step of :func:`_reml_step_columns` (``g`` from
+    ``W r``, as the refinement took it before the Newton step: the same where the Gauss-Newton
+    step is converged, ``J^T W r = 0``), the fallback when the Newton step does not raise the
+    restricted likelihood."""
     p = J.shape[-1]
     K = E.shape[0]
     Pw = P * w[:, None, None]
@@ -227,9 +229,13 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     F, _, Hinv = _reml_terms_columns(E, Jall, J, P, w, WJ=WJ, H=H)
     WJf = WJ.reshape(-1, p)
     b = WJf.T @ r.reshape(-1)
-    Pir = (Pw @ r[:, :, None])[:, :, 0] - (WJ @ (Hinv @ b))                  # Pi r  (N, 6)
-    y = (np.swapaxes(Jall, -1, -2) @ Pir[:, :, None])[:, :, 0]              # (N, 12)
+    Wr = (Pw @ r[:, :, None])[:, :, 0]
+    Pir = Wr - (WJ @ (Hinv @ b))                                            # Pi r  (N, 6)
+    JW = np.swapaxes(Jall, -1, -2)
+    y = (JW @ Pir[:, :, None])[:, :, 0]                                     # (N, 12)
     g = E @ np.sum(y * y, 0)
+    yw = (JW @ Wr[:, :, None])[:, :, 0]
+    fisher = _scoring_solve(F, E @ np.sum(yw * yw, 0), floor)               # = _reml_step_columns
     V = np.empty((K,) + Pir.shape)                                          # v_k (K, N, 6)
     WV = np.empty_like(V)
     for k in range(K):                  # per component: (N, 12) temporaries, not (K, N, 12)
@@ -238,7 +244,7 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     JWV = WV.reshape(K, -1) @ J.reshape(-1, p)                              # J^T W v_k  (K, p)
     AI = WV.reshape(K, -1) @ V.reshape(K, -1).T - JWV @ Hinv @ JWV.T
     AI = 0.5 * (AI + AI.T)
-    return _newton_solve(F, AI, g - F @ theta, theta, floor), _scoring_solve(F, g, floor)
+    return _newton_solve(F, AI, g - F @ theta, theta, floor), fisher
 
 
 #: Directions of the variance components whose REML information (the eigenvalues of the
