@@ -40,10 +40,10 @@ ROBUST_RADIUS = float(np.sqrt(12.5916))
 
 
 #: While the variance components still change by more than this (relative to the largest of their
-#: unit) per iteration, each iteration tries the Fisher-scoring step besides the Newton step and
-#: takes the one that raises the restricted likelihood more (Newton's quadratic model is reliable
-#: only near the optimum); nearer, the Newton step alone (scoring when it fails).
-NEAR_OPTIMUM = 1e-2
+#: unit) per iteration, they are updated by Fisher scoring, as the refinement always did (robust
+#: far from the optimum, where Newton's quadratic model of the restricted likelihood is not);
+#: nearer, by Newton steps (scoring when a Newton step does not raise the likelihood).
+NEAR_OPTIMUM = 5e-2
 
 
 #: With a robust loss, the variance components are updated this many times, then frozen.
@@ -301,31 +301,29 @@ def refine(
                     "collapse); give the noise model or record more stations") from None
             # safeguards: no component changes by more than a factor 100 in one step (a component
             # driven to its floor at once makes the next weights extreme), and the step is shortened
-            # until the restricted likelihood does not drop.  Of the Newton step (fast near the
-            # optimum) and the Fisher-scoring step (robust far from it) the one whose full step
-            # rises more is taken; when neither rises, the scoring step is halved geometrically
+            # until the restricted likelihood does not drop.  Far from the optimum (the last step
+            # changed a component by more than NEAR_OPTIMUM of the largest of its unit) the
+            # Fisher-scoring step, halved geometrically (robust); near it the Newton step, which
+            # converges at Newton's rate, and the scoring step when the Newton step does not rise
             l0 = ev0["loglik"]
-            cands = [np.clip(c, theta / 100.0, theta * 100.0) for c in steps]
-            evs = [_evaluate(component_covariance(cands[0], E, Jall), r, J, w), None]
-            lls = [-np.inf if evs[0] is None else evs[0]["loglik"], -np.inf]
-            if dtheta > NEAR_OPTIMUM or not lls[0] >= l0 - 1e-9 * abs(l0):
-                # far from the optimum (the last step changed a component by more than
-                # NEAR_OPTIMUM of the largest), or the Newton step failed: try scoring as well
-                evs[1] = _evaluate(component_covariance(cands[1], E, Jall), r, J, w)
-                lls[1] = -np.inf if evs[1] is None else evs[1]["loglik"]
-            best = int(np.argmax(lls))
-            new, ev = cands[best], evs[best]
-            del evs, ev0, steps, S0, f0         # (N, 6, 6) and (N, 6, 12) arrays: keep only the step taken
-            if ev is not None:
-                ev.pop("WJ")
-            if not lls[best] >= l0 - 1e-9 * abs(l0):
-                new = np.sqrt(cands[1] * theta)
-                for _ in range(19):
+            newton, fisher = (np.clip(c, theta / 100.0, theta * 100.0) for c in steps)
+            ev = None
+            if dtheta <= NEAR_OPTIMUM:
+                new = newton
+                ev = _evaluate(component_covariance(new, E, Jall), r, J, w)
+                if ev is not None and not ev["loglik"] >= l0 - 1e-9 * abs(l0):
+                    ev = None
+            if ev is None:
+                new = fisher
+                for _ in range(20):
                     ev = _evaluate(component_covariance(new, E, Jall), r, J, w)
                     if ev is not None and ev["loglik"] >= l0 - 1e-9 * abs(l0):
                         break
                     ev = None
                     new = np.sqrt(new * theta)
+            del ev0, steps, newton, fisher, S0, f0     # (N, 6, 6) and (N, 6, 12) arrays
+            if ev is not None:
+                ev.pop("WJ")
             # change relative to the largest component of the same unit (rad^2 or m^2)
             unit = np.array([idx[0] < 3 for _, idx in _COMPONENTS[kind]])
             ref = np.where(unit, new[unit].max(), new[~unit].max() if (~unit).any() else 1.0)
