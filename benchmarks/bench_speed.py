@@ -98,7 +98,44 @@ def closed_forms(reps: int, rng):
         X_default = handeye.calibrate(G, C)
         X_closed = handeye.calibrate(G, C, refine=False)
     err = {"default": se3.pose_error(X_default.X, st.X), "closed": se3.pose_error(X_closed.X, st.X)}
-    return t, err
+    return t, err, (G, C)
+
+
+def refinement_iterations(G, C) -> list:
+    """Iterations of each maximum-likelihood refinement inside one default ``calibrate`` (the fit,
+    then the scale check's refit with the scale free), counted by wrapping the one ``refine``."""
+    from handeye import refinement
+    from handeye.refinement import solver
+
+    real, counts = solver.refine, []
+
+    def counted(*a, **k):
+        rf = real(*a, **k)
+        counts.append(rf.n_iterations)
+        return rf
+
+    refinement.refine = solver.refine = counted
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            handeye.calibrate(G, C)
+    finally:
+        refinement.refine = solver.refine = real
+    return counts
+
+
+def arm_row(reps: int, rng):
+    """Default ``calibrate`` on 10 arm stations with kinematic error and PnP-like noise (the
+    scenario of ``benchmarks/bench_validate.py``), the data real calibrations look like."""
+    data_rng = np.random.default_rng(110)
+    st = simulate.add_pnp_noise(data_rng, simulate.arm_stations(data_rng, 10), sensor_rot=float(np.radians(0.05)),
+                                sensor_trans=2e-4)
+    G, C = st.base_T_gripper, st.cam_T_target
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t = interleaved({"calibrate (default), arm + PnP, 10 stations": lambda: handeye.calibrate(G, C),
+                         "cv2 PARK, arm + PnP, 10 stations": cv_call(G, C, CV["PARK"])}, reps, rng)
+    return t, refinement_iterations(G, C)
 
 
 def sensitivity_row(reps: int):
@@ -165,7 +202,7 @@ def main() -> None:
     load = os.getloadavg()[0]
     rng = np.random.default_rng(2026)
 
-    t, err = closed_forms(args.reps, rng)
+    t, err, poses20 = closed_forms(args.reps, rng)
     cv_fast = min((v, k) for k, v in t.items() if k.startswith("cv2"))
     us = lambda k: 1e6 * t[k]  # noqa: E731
     summary = []        # (row, measured, target, met)
@@ -186,6 +223,8 @@ def main() -> None:
                     f"{r3:.3g}x " + ("faster" if r3 >= 1 else f"(i.e. {1 / r3:.2f}x slower)"), "faster",
                     "met" if r3 >= 1 else "not met"])
 
+    t_arm, it_arm = arm_row(max(10, args.reps // 3), rng)
+    it_look = refinement_iterations(*poses20)
     ts, tcv, sres = sensitivity_row(args.sensitivity_reps)
     summary.append(["`handeye.sensitivity`, 10,000 trials x 20 stations, all pairs", f"{ts:.2f} s "
                     f"({tcv / ts:.1f}x faster than the OpenCV loop, {tcv:.1f} s)", "under 1 s",
@@ -235,6 +274,14 @@ divided by ours (> 1: ours is faster).  Start-up times are wall times of fresh p
 Errors of X on these data: closed form {float(err['closed'][0]):.3g} deg / {float(err['closed'][1]):.3g} mm,
 default (refined) {float(err['default'][0]):.3g} deg / {float(err['default'][1]):.3g} mm.
 
+Default `calibrate` on 10 arm stations with kinematic error and PnP-like noise (the scenario of
+`benchmarks/bench_validate.py`; median of {max(10, args.reps // 3)} interleaved repetitions):
+{1e3 * t_arm["calibrate (default), arm + PnP, 10 stations"]:.1f} ms, cv2 PARK on the same poses
+{1e3 * t_arm["cv2 PARK, arm + PnP, 10 stations"]:.2f} ms.  Iterations of the two maximum-likelihood
+refinements in one default `calibrate` (the fit; the scale check's refit with the scale free):
+{" + ".join(map(str, it_look))} on the 20 look-at stations, {" + ".join(map(str, it_arm))} on these
+10 arm stations.
+
 ### Monte Carlo, large input, start-up
 
 `handeye.sensitivity(G, noise=..., X=X, Z=Z, trials=10000, pairing="all", influence=False,
@@ -246,18 +293,31 @@ Start-up, median of {args.startup_reps} fresh processes each (interleaved): `han
 {1e3 * su['handeye --help']:.0f} ms, `python -c "import handeye"` {1e3 * su["python -c 'import handeye'"]:.0f} ms,
 `python -c "import numpy"` {1e3 * su["python -c 'import numpy'"]:.0f} ms.
 
-**Reading.**  All pairs cost O(N) now (docs/allpairs.md): the Monte Carlo row solves 20
-stations per trial instead of 190 motions.  The other 20-station rows are dominated by call
-overhead, not arithmetic: the solvers alone (`solve_axxb` column) beat their OpenCV namesakes,
-but `calibrate(refine=False)` adds pose validation, Lemma 2 and its noise test, the half-turn
-check, Z, residuals, the outlier-station refit and the scale check; the default `calibrate`
-runs two maximum-likelihood refinements with estimated noise (the fit, then the scale check's
-refit with the scale free: about 9 and 6 Gauss-Newton/REML iterations of some 150 numpy calls
-each), the Kenward-Roger correction and the leave-one-out cross-validation, where OpenCV's PARK
-is one closed form in C++.  Large inputs: per station the refinement's work is a few dozen
-products of 6 x 12 matrices per iteration, which numpy runs at about 1 GFlop/s on this machine;
-1,000,000 stations under 30 s would need that about 10 times faster (a compiled per-station
-kernel, or fewer iterations), which this change does not do.
+**Reading.**  All pairs cost O(N) (docs/allpairs.md): the Monte Carlo row solves 20
+stations per trial instead of 190 motions.  The refinement's variance components (REML) are
+updated by Fisher scoring far from the optimum and by Newton steps with the observed (or
+average) information near it, with no step along directions the data cannot tell apart
+(`handeye.refinement.variance._reml_newton_step_columns`); the old scoring alone converged
+linearly, by a factor of only about 0.75 per iteration when components are nearly confounded,
+which is why 10 arm + PnP stations took 42 + 38 iterations (bench_validate's 286-428 ms, wall time
+on the loaded machine) and now take the count above; the optimum is the same (the accuracy,
+coverage and scale-check tables of bench_refine, bench_trust and bench_realdata re-run at small
+trial counts are unchanged).  What is not met, and why: the 20-station rows are call overhead,
+not arithmetic.  `solve_axxb` alone beats its OpenCV namesakes, but `calibrate(refine=False)`
+adds pose validation, Lemma 2 and its noise test, the half-turn check, Z, residuals, the
+outlier-station refit and the scale check's jackknife, some 60 numpy calls of 30-100 us each,
+where 10x OpenCV's TSAI would leave 0.16 ms for all of them; the default `calibrate` runs two
+maximum-likelihood refinements with estimated noise (each iteration some 100 numpy calls), the
+Kenward-Roger correction and the leave-one-out cross-validation, where OpenCV's PARK is one
+closed form in C++.  Dropping the scale check's refit (its standard error from the first fit
+with the noise held) was tried and rejected: at 8-20 stations it moved the scale by up to
+0.4 of its standard deviation and changed that deviation by up to 70 %, because freeing the scale
+changes the noise estimate.  Large inputs: per station and iteration the refinement makes a
+few dozen batched products of 6 x 12 matrices, which numpy runs at about 1 GFlop/s here; the
+memory now stays near 5-6 kB per station (one array for the pose-noise Jacobians, the REML
+terms summed in blocks of 16,384 stations, the motion stacks freed before the refinement), but
+1,000,000 stations under 30 s would need each pass about 5 times cheaper again (a compiled
+per-station kernel), which this change does not add.
 
 Run: `PYTHONPATH=src python benchmarks/bench_speed.py --reps {args.reps} --large {args.large}`
 ({time.perf_counter() - t_start:.0f} s).

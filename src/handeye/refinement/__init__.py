@@ -31,9 +31,10 @@ sigmas or covariances, whose level is then known.  The components of each model 
 they apply in are listed once, in :mod:`handeye.noise` (``COMPONENTS``).
 
 Estimated components are restricted (residual) maximum-likelihood estimates (REML; Patterson &
-Thompson 1971, Harville 1977), computed by Fisher scoring alternated with the Gauss-Newton steps
-until both the parameters and the components stop changing, so the result does not depend on the
-starting estimate.  REML accounts for the degrees of freedom taken by the fitted X, Z (, s).
+Thompson 1971, Harville 1977), computed by Fisher scoring (far from the optimum) and Newton steps
+with the observed or average information (near it; Gilmour, Thompson & Cullis 1995) alternated
+with the Gauss-Newton steps until both the parameters and the components stop changing, so the
+result does not depend on the starting estimate.  REML accounts for the degrees of freedom taken by the fitted X, Z (, s).
 
 The covariance of (X, Z, s) is the inverse of the Gauss-Newton information ``J^T Sigma^-1 J`` at
 the optimum; with estimated noise it gets the Kenward & Roger (1997) small-sample correction (the
