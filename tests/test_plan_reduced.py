@@ -55,7 +55,12 @@ def test_dof4_plan_predicts_what_calibrate_reports_and_dof6_is_refused():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ch = choose_poses(cand, 10, X=X, Z=Z, noise=NOISE, bounds=BOUNDS, dof=4)
-    assert ch.dof == 4 and ch.evaluation is None and ch.x_std[5] == 0.0 and (ch.x_std[:5] > 0).all()
+    assert ch.dof == 4 and ch.x_std[5] == 0.0 and (ch.x_std[:5] > 0).all()
+    # the plan's evaluation is the 4-DOF one: not degenerate, its ML bound the plan's own x_std
+    ev = ch.evaluation
+    assert ev.dof == 4 and not ev.degenerate and ev.method == "reduced"
+    np.testing.assert_allclose(np.radians(ev.bound_std_rot_deg), ch.x_std[:3], rtol=1e-6)
+    np.testing.assert_allclose(np.array(ev.bound_std_trans_mm) / 1000, ch.x_std[3:], rtol=1e-6, atol=1e-12)
     d = ch.to_dict()
     assert d["dof"] == 4 and "given" in d and d["predicted_std_X"]["translation_mm"][2] == 0.0
     assert "z given" in ch.summary()

@@ -64,8 +64,13 @@ def _geometry(args):
                            "(the assumed hand-eye transform and target placement)")
     if sensor is not None and (X is None or Z is None) and len(sensor) != len(robot):
         raise HandEyeError(f"{args.robot} has {len(robot)} poses but {args.sensor} has {len(sensor)}")
+    dof, camera_z = getattr(args, "dof", None) or 6, getattr(args, "camera_z", None)
+    if dof == 4 and X is None and camera_z is None:
+        raise UsageError("--dof 4 with X estimated from --sensor needs --camera-z METRES: the z coordinate of X's "
+                         "translation in X's parent frame, which a 4-axis robot's data do not determine")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        X, Z = estimate_X_Z(robot, sensor, X=X, Z=Z, setup=args.setup.replace("-", "_"), method=args.method,
-                            pairing=args.pairing)
+        X, Z = estimate_X_Z(robot, sensor, X=X, Z=Z, setup=args.setup.replace("-", "_"),
+                            method="zhuang_roth" if dof == 4 else args.method,
+                            pairing="auto" if dof == 4 else args.pairing, dof=dof, camera_z=camera_z)
     return robot, sensor, X, Z

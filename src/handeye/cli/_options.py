@@ -187,6 +187,30 @@ def _noise(args):
                             sensor_trans_mm=sig(args.sensor_trans, "--sensor-trans")).check_sampling("the noise model")
 
 
+def _add_reduced_study_args(p, dof: bool = True) -> None:
+    """--dof / --camera-z of the study commands (sensitivity, plan evaluate, plan next)."""
+    if dof:
+        p.add_argument("--dof", type=int, default=6, choices=[6, 4],
+                       help="4: a robot that turns the tool about one axis only (SCARA, palletizer): the 4-DOF solver, "
+                            "X's z given (docs/reduced.md); default 6")
+    p.add_argument("--camera-z", type=float, default=None, metavar="METRES",
+                   help="with --dof 4: the given z of X's translation in X's parent frame (default: the assumed X's); "
+                        "needed when X is estimated from --sensor")
+
+
+def _reduced_study(args) -> dict:
+    """The library's dof / camera_z keywords of a study command; refuses options that do not apply."""
+    if args.camera_z is not None and args.dof != 4:
+        raise UsageError("--camera-z goes with --dof 4 (a 6-axis robot's data determine X completely)")
+    if args.dof != 4:
+        return {}
+    for flag, value, default in (("--method", args.method, "zhuang_roth"), ("--pairing", args.pairing, "auto")):
+        if value != default:
+            raise UsageError(f"{flag} {value} does not apply with --dof 4: the 4-DOF closed form solves the absolute "
+                             "poses (the 6-DOF motion solvers cannot solve a 4-axis robot's data)")
+    return {"dof": 4, "camera_z": args.camera_z}
+
+
 def _add_geometry_args(p, robot_help: str) -> None:
     p.add_argument("--robot", required=True, metavar="FILE", help=robot_help)
     p.add_argument("--sensor", metavar="FILE", help="recorded sensor poses cam_T_target (to estimate X and Z)")

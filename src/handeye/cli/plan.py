@@ -10,10 +10,12 @@ from ._options import (
     SETUPS,
     _add_geometry_args,
     _add_noise_args,
+    _add_reduced_study_args,
     _floats,
     _method_names,
     _noise,
     _pose_arg,
+    _reduced_study,
     _seed,
     _setup_arg,
 )
@@ -64,6 +66,7 @@ def _add_plan(p) -> None:
     psub = p.add_subparsers(dest="plan_command", required=True, metavar="ACTION")
     e = psub.add_parser("evaluate", help="predicted accuracy, Lemma 2 degeneracy and per-axis observability of a plan")
     _add_geometry_args(e, "planned robot poses base_T_gripper")
+    _add_reduced_study_args(e)
     e.add_argument("--output", "-o", metavar="FILE", help="write the evaluation to FILE (.yaml, .yml or .json)")
     e.set_defaults(func=_run_plan_evaluate)
     c = psub.add_parser("choose", help="choose the k candidate poses that minimize the predicted error of X")
@@ -83,6 +86,7 @@ def _add_plan(p) -> None:
     n = psub.add_parser("next", help="suggest the next best pose to add to the recorded stations")
     _add_geometry_args(n, "recorded robot poses base_T_gripper")
     _add_candidate_args(n)
+    _add_reduced_study_args(n, dof=False)
     n.set_defaults(func=_run_plan_next)
 
 
@@ -90,9 +94,10 @@ def _run_plan_evaluate(args) -> int:
     from ..plan import evaluate_plan
 
     noise = _noise(args)
+    dof = _reduced_study(args).get("dof", 6)
     robot, _, X, Z = _geometry(args)
     ev = evaluate_plan(robot, X=X, Z=Z, noise=noise, setup=args.setup.replace("-", "_"),
-                       method=args.method, pairing=args.pairing)
+                       method=args.method, pairing=args.pairing, dof=dof)
     if args.output:
         _write_data(args.output, ev.to_dict(), protect=(args.robot, args.sensor, args.calibration))
     print(ev.summary())
@@ -138,5 +143,6 @@ def _run_plan_choose(args, recorded=None) -> int:
 
 
 def _run_plan_next(args) -> int:
+    _reduced_study(args)                   # refuses --camera-z without --dof 4, and 6-DOF solver options
     robot, _, X, Z = _geometry(args)
     return _run_plan_choose(args, recorded=(robot, X, Z))

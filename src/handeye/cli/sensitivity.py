@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..errors import HandEyeError
 from ._inputs import _geometry
-from ._options import _add_geometry_args, _floats, _noise, _seed
+from ._options import _add_geometry_args, _add_reduced_study_args, _floats, _noise, _reduced_study, _seed
 from ._outputs import _write_data
 
 
@@ -15,6 +15,7 @@ def _add_sensitivity(p) -> None:
                     "and a first-order prediction.  Optional sweeps show the error versus noise level, "
                     "number of stations, motion angle, angle between axes, and camera-target distance.")
     _add_geometry_args(p, "robot poses base_T_gripper (recorded or planned)")
+    _add_reduced_study_args(p)
     p.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials (default 1000)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed (default 0); the same seed gives the same result")
     p.add_argument("--no-influence", action="store_true", help="skip the leave-one-out influence")
@@ -37,6 +38,7 @@ def _run_sensitivity(args) -> int:
     from ..io.atomic import Outputs
 
     noise = _noise(args)
+    reduced = _reduced_study(args)
     outputs = Outputs(protect=(args.robot, args.sensor, args.calibration))
     if args.output:
         outputs.check(args.output)
@@ -53,13 +55,13 @@ def _run_sensitivity(args) -> int:
     progress = False if args.no_progress else None
     res = sensitivity(robot, sensor, noise=noise, X=X, Z=Z, setup=setup, method=args.method,
                       pairing=args.pairing, trials=args.trials, seed=args.seed,
-                      influence=not args.no_influence, progress=progress)
+                      influence=not args.no_influence, progress=progress, **reduced)
     data = res.to_dict()
     texts = [res.summary()]
     for kind, vals in sweeps:
         sw = sweep(kind, vals, noise=noise, base_T_gripper=robot if kind in ("noise", "stations") else None,
                    X=X, Z=Z, setup=setup, method=args.method, trials=args.trials, seed=args.seed,
-                   n_stations=len(robot), progress=progress)
+                   n_stations=len(robot), progress=progress, **reduced)
         data.setdefault("sweeps", []).append(sw.to_dict())
         texts.append(sw.summary())
         if args.plot:

@@ -11,9 +11,10 @@ from .. import diagnostics, motions
 from ..solve import DEFAULT_METHOD
 from ..errors import DegenerateMotionError
 from ..study import _predict, as_noise, ideal_stations, Prediction, station_pairs
+from ..study.batch import reduced_geometry, REDUCED_METHOD
 from ..simulate import sees_front
 from .candidates import convention_note, FRONT_RULE
-from .information import _lever, _prior, station_information
+from .information import _lever, _prior, station_information, x_covariance
 
 
 #: A per-axis standard deviation this many times the best axis' is called poorly determined.
@@ -63,6 +64,7 @@ class PlanEvaluation:
     prediction: Prediction | None = None
     bound_std_rot_deg: list | None = None
     bound_std_trans_mm: list | None = None
+    dof: int = 6
 
     def to_dict(self) -> dict:
         d = {"handeye_plan_evaluation": 1, "setup": self.setup, "method": self.method,
@@ -75,10 +77,15 @@ class PlanEvaluation:
             d["prediction"] = self.prediction.to_dict()
         if self.bound_std_rot_deg is not None:
             d["ml_bound"] = {"std_rot_deg": self.bound_std_rot_deg, "std_trans_mm": self.bound_std_trans_mm}
+        if self.dof != 6:
+            d["dof"] = self.dof
+            d["given"] = ("X's translation along the robot's rotation axis (z of X's parent frame) is given when "
+                          "calibrating (calibrate(dof=4, camera_z=...)), not estimated: its std is 0 here")
         return d
 
     def summary(self) -> str:
-        head = (f"handeye plan: {self.n_stations} stations, {self.n_motions} motions, "
+        what = (f"{self.n_motions} motions, " if self.dof == 6 else "4-axis robot (dof=4), ")
+        head = (f"handeye plan: {self.n_stations} stations, {what}"
                 f"{self.setup.replace('_', '-')}, method {self.method}: "
                 + ("DEGENERATE" if self.degenerate else "ok" if self.ok else "weak"))
         lines = [head]
@@ -102,6 +109,7 @@ def evaluate_plan(
     setup: str = "eye_in_hand",
     method: str = DEFAULT_METHOD,
     pairing: str = "auto",
+    dof: int = 6,
 ) -> PlanEvaluation:
     """Assess planned robot poses before any data are collected.
 
@@ -109,6 +117,11 @@ def evaluate_plan(
     predicts the accuracy of X (first-order covariance of ``method``; :func:`predict`), and
     explains weak directions in plain language, e.g. ``"all rotations are about nearly
     parallel axes (gripper z): add a rotation about x"``.
+
+    ``dof=4`` (a robot turning the tool about one axis; :mod:`handeye.reduced`): the plan must be
+    such a robot's (:func:`handeye.study.batch.reduced_geometry`), the prediction is the 4-DOF
+    closed form's (``method`` and ``pairing`` keep their defaults), the bound the maximum-likelihood
+    covariance ``calibrate(dof=4)`` reaches, X's z given (zero std).
 
     Returns
     -------
@@ -123,6 +136,8 @@ def evaluate_plan(
         return PlanEvaluation(setup, method, len(G), max(len(G) - 1, 0), True, False,
                               [f"only {len(G)} stations: at least 3 stations (2 motions with different "
                                "rotation axes) are needed to determine X (Zhuang & Roth 1991, Theorem 1)"], frame)
+    if dof != 6:
+        return _evaluate_reduced(G, C, X, Z, noise, setup, method, pairing, dof, frame)
     pairs = station_pairs(G, C, pairing)
     m = motions.build(G, C, setup=setup, pairs=pairs)
     expl: list[str] = []
@@ -179,3 +194,69 @@ def evaluate_plan(
         expl, frame, diagnostics=diag.to_dict(), prediction=pred,
         bound_std_rot_deg=np.degrees(np.sqrt(np.diag(cov)[:3])).tolist(),
         bound_std_trans_mm=(1e3 * np.sqrt(np.diag(cov)[3:])).tolist())
+
+
+def _evaluate_reduced(G, C, X, Z, noise, setup, method, pairing, dof, frame) -> PlanEvaluation:
+    """:func:`evaluate_plan` with ``dof=4``."""
+    from .. import reduced
+    from ..errors import HandEyeError, OptionError
+    from .information import estimated_parameters
+
+    estimated_parameters(dof)                                        # checks dof
+    if method != DEFAULT_METHOD or pairing != "auto":
+        raise OptionError(f"method={method!r} / pairing={pairing!r} do not apply with dof=4: the plan is judged by "
+                          "the 4-DOF closed form on the absolute poses")
+    expl: list[str] = []
+    back = np.flatnonzero(~sees_front(C))
+    if len(back):
+        expl.append(convention_note(C, "planned stations") or
+                    f"at {len(back)} of {len(G)} stations the camera does not see the front of the target with the "
+                    f"assumed X and Z ({FRONT_RULE}): replace them")
+    try:
+        axis = reduced_geometry(G, setup)
+    except DegenerateMotionError as e:
+        return PlanEvaluation(setup, REDUCED_METHOD, len(G), 0, True, False, expl + [f"X is not determined: {e}"],
+                              frame, dof=dof)
+    except HandEyeError as e:
+        return PlanEvaluation(setup, REDUCED_METHOD, len(G), 0, True, False, expl + [str(e)], frame, dof=dof)
+    kX = np.asarray(axis["k_X"], float)
+    F = station_information(G, C, X, Z, setup, noise).sum(0)
+    cov = x_covariance(F + _prior(F[None]), dof)
+    phi_deg = float(np.degrees(np.sqrt(max(kX @ cov[:3, :3] @ kX, 0.0))))
+    if not phi_deg <= reduced.MAX_PHI_STD_DEG:
+        expl.append("the tool turns about the robot's axis without moving around it: the translations do not fix "
+                    f"the rotation of X about the axis (1 sigma {phi_deg:.3g} deg even for the maximum-likelihood "
+                    "refinement); plan stations with the tool at different places around the axis (different joint "
+                    "1 and 2 angles of a SCARA), at least 10 cm apart")
+        return PlanEvaluation(setup, REDUCED_METHOD, len(G), 0, True, False, expl, frame, dof=dof)
+    pred = _predict(G, C, X, np.zeros((0, 2), int), setup, REDUCED_METHOD, noise, camera_z=float(X[2, 3]), axis=kX)
+    ok = bool(np.all(np.isfinite(pred.cov)))
+    if not ok:
+        expl.append("the 4-DOF closed form is not determined by these stations (its linearization is not finite): "
+                    "move the tool further around the axis")
+    else:
+        # weak directions of the estimated part: the rotation perpendicular to the axis (from the
+        # rotations) and the translation in the plane z = 0 of X's parent frame (X's z is given); the
+        # rotation about the axis comes from the translations alone and is reported, not compared
+        perp = np.linalg.svd(np.eye(3) - np.outer(kX, kX))[0][:, :2]
+        about = float(np.degrees(np.sqrt(max(kX @ pred.cov[:3, :3] @ kX, 0.0))))
+        expl.append(f"the rotation of X about the robot's axis is fixed by the translations alone (std {about:.3g} deg, "
+                    "first order): the farther the tool moves around the axis, the smaller it is")
+        for name, B, unit, scale in (("rotation", perp, "deg", np.degrees(1.0)),
+                                     ("translation", np.eye(3)[:, :2], "mm", 1e3)):
+            sl = slice(0, 3) if name == "rotation" else slice(3, 6)
+            lam, vec = np.linalg.eigh(B.T @ pred.cov[sl, sl] @ B)
+            std = np.sqrt(np.clip(lam, 0, None)) * scale
+            if std[-1] > WEAK_RATIO * max(std[0], 1e-300):
+                ok = False
+                u = B @ vec[:, -1]
+                what = "about" if name == "rotation" else "along"
+                expl.append(f"the {name} of X {what} {frame} {_axis_name(u, frame)} is poorly determined (std "
+                            f"{std[-1]:.3g} {unit}, {std[-1] / std[0]:.1f}x the best direction): turn the tool through "
+                            "larger angles about the axis at stations spread around it")
+    expl.append(f"X's translation along the robot's axis ({frame} z) is not determined by a 4-axis robot's data: "
+                "it is given when calibrating (calibrate(dof=4, camera_z=...)); its std is 0 here")
+    return PlanEvaluation(
+        setup, REDUCED_METHOD, len(G), 0, False, ok, expl, frame, prediction=pred,
+        bound_std_rot_deg=np.degrees(np.sqrt(np.clip(np.diag(cov)[:3], 0, None))).tolist(),
+        bound_std_trans_mm=(1e3 * np.sqrt(np.clip(np.diag(cov)[3:], 0, None))).tolist(), dof=dof)

@@ -159,8 +159,8 @@ def choose_poses(
         4: a robot that turns the tool about one axis only (SCARA, palletizer; candidates from
         :func:`generate_candidates` with ``dof=4``): the criterion is that of the estimated part,
         X's translation along the axis given (:func:`x_covariance`, as ``calibrate(dof=4)``
-        estimates it); the closed-form solvers do not apply, so there are no solver-aware passes
-        and no :func:`evaluate_plan` (Lemma 2 fails by construction).  With ``dof=6``, candidates
+        estimates it); the 6-DOF closed-form solvers do not apply, so there are no solver-aware
+        passes and the plan's :func:`evaluate_plan` is the 4-DOF one.  With ``dof=6``, candidates
         that leave a direction of X undetermined (all rotations about one axis) are refused.
     """
     noise = as_noise(noise)
@@ -242,8 +242,9 @@ def choose_poses(
     value = float(design_criterion(covX, criterion, lever))
     G_plan = np.concatenate([Gr, Gc[idx]]) if m else Gc[idx]
     evaluation = None
-    if len(G_plan) >= 3 and dof == 6:
-        evaluation = evaluate_plan(G_plan, X=X, Z=Z, noise=noise, setup=setup, method=method, pairing=pairing)
+    if len(G_plan) >= 3:
+        evaluation = evaluate_plan(G_plan, X=X, Z=Z, noise=noise, setup=setup, method=method if dof == 6 else
+                                   DEFAULT_METHOD, pairing=pairing if dof == 6 else "auto", dof=dof)
     return PlanChoice(indices=[int(i) for i in idx], base_T_gripper=Gc[idx], criterion=criterion,
                       criterion_value=value, n_candidates=n, n_eligible=len(eligible), n_fixed=m,
                       evaluation=evaluation, exchanges=swaps, n_back=int((inside & ~front).sum()), X=X, Z=Z,

@@ -238,6 +238,12 @@ def sensitivity_section(sec: dict) -> str:
             f"{escape(str(sec.get('n_stations', '?')))} stations, {escape(str(sec.get('n_motions', '?')))} motions "
             f"({escape(str(sec.get('pairing', '?')))} pairing), {escape(str(sec.get('trials', '?')))} Monte Carlo "
             f"trials (seed {escape(str(sec.get('seed')))}).</p>")
+    g = sec.get("given")
+    if sec.get("dof") == 4 and isinstance(g, dict):
+        head += (f"<p class='warn' id='sensitivity-given'><b>Given, not estimated</b> (4-axis robot, the 4-DOF closed "
+                 f"form): {escape(str(g.get('what', 'the position of X along the robot axis')))} = "
+                 f"{_num(g.get('camera_z_m'), '.6f')} m (the assumed X has {_num(g.get('assumed_z_m'), '.6f')} m). "
+                 "The translation error is the part perpendicular to the robot's axis.</p>")
     parts = [f"<div id='sensitivity-study'>{head}", _noise_table(sec.get("noise") or {}, "sensitivity-noise"),
              "<h3>Error of X</h3>", _error_table(sec), _histograms(sec), _per_axis(sec), _influence(sec),
              _data_influence(sec), _sweeps(sec)]

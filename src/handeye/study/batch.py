@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import diagnostics, motions, se3, solvers
 from ..solve import solve_axxb
-from ..errors import HandEyeError
+from ..errors import DegenerateMotionError, HandEyeError
 
 
 #: Motions per solver call; bounds memory (each motion is two 4x4 float64 arrays + temporaries).
@@ -95,3 +95,71 @@ def _check_geometry(G: np.ndarray, C: np.ndarray, pairs: np.ndarray, setup: str)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return diagnostics.check_motions(m, emit=False)
+
+
+#: The solver of a 4-DOF study (``sensitivity(dof=4)``): :func:`handeye.reduced.closed_form`.
+REDUCED_METHOD = "reduced"
+
+
+#: With ``dof=4`` the noise-free robot rotations must share one axis to within this rms angle
+#: (deg): the 4-DOF model is that of a robot turning the tool about one axis only.
+MAX_OFF_AXIS_DEG = 1.0
+
+
+def solve_reduced_batch(G: np.ndarray, C: np.ndarray, *, setup: str, camera_z: float,
+                        progress: bool | None = None, chunk_motions: int = CHUNK_MOTIONS):
+    """The 4-DOF closed form (:func:`handeye.reduced.closed_form`) of every problem of station stacks
+    ``(..., N, 4, 4)``: X ``(..., 4, 4)`` and the rotation-about-the-axis std ``phi_std_deg`` ``(...)``.
+
+    Each problem finds its own robot axis (:func:`handeye.reduced.robot_axis`), as
+    ``calibrate(dof=4)`` does on its data; X's z is ``camera_z``.  Chunks of
+    ``chunk_motions // N`` problems bound memory (the closed form holds ``3 N x 8`` per problem).
+    """
+    from .. import reduced
+
+    lead = G.shape[:-3]
+    N = G.shape[-3]
+    Gf, Cf = G.reshape((-1, N, 4, 4)), C.reshape((-1, N, 4, 4))
+    T = len(Gf)
+    step = max(1, chunk_motions // max(N, 1))
+    X, phi = np.empty((T, 4, 4)), np.empty(T)
+    bar = _progress(T, progress, T * N, "handeye sensitivity (4-DOF)")
+    try:
+        for s in range(0, T, step):
+            P = motions.robot_poses(Gf[s:s + step], setup)
+            with np.errstate(all="ignore"):
+                try:
+                    Xs, _, info = reduced.closed_form(P, Cf[s:s + step], camera_z, check=False)
+                except np.linalg.LinAlgError:
+                    Xs, info = np.full((len(P), 4, 4), np.nan), {"phi_std_deg": np.full(len(P), np.inf)}
+            X[s:s + step], phi[s:s + step] = Xs, info["phi_std_deg"]
+            if bar is not None:
+                bar.update(min(step, T - s))
+    finally:
+        if bar is not None:
+            bar.close()
+    bad = ~np.all(np.isfinite(X.reshape(T, 16)), axis=1)
+    phi[bad] = np.inf
+    return X.reshape(lead + (4, 4)), phi.reshape(lead)
+
+
+def reduced_geometry(G: np.ndarray, setup: str) -> dict:
+    """Check that noise-free stations are those of a 4-axis robot (``sensitivity(dof=4)``) and
+    return their axis (:func:`handeye.reduced.robot_axis`): the rotations share one axis (within
+    :data:`MAX_OFF_AXIS_DEG`), which lies within :data:`handeye.reduced.MAX_AXIS_TILT_DEG` of the
+    z axis of X's parent frame, and they turn about it."""
+    from .. import reduced
+
+    axis = reduced.robot_axis(motions.robot_poses(G, setup))
+    frame = "gripper" if setup == "eye_in_hand" else "base"
+    if axis["off_axis_rms_deg"] > MAX_OFF_AXIS_DEG:
+        raise HandEyeError(
+            f"dof=4 describes a robot that turns the tool about one axis only (SCARA, 4-axis palletizer), but these "
+            f"stations' rotations are {axis['off_axis_rms_deg']:.3g} deg rms off their common axis (at most "
+            f"{MAX_OFF_AXIS_DEG:g} deg): their data determine X completely; study them with dof=6")
+    if axis["spread_deg"] < 1.0:
+        raise DegenerateMotionError(
+            f"the stations turn the tool by only {axis['spread_deg']:.3g} deg rms about the robot's axis: the 4-DOF "
+            "closed form needs rotations about it (several tool angles)", "no_rotation")
+    reduced.check_axis(axis["k_X"], frame)
+    return axis

@@ -75,3 +75,56 @@ def _data_influence(G, recorded, setup, method, pairing, X_full):
              "change_trans_mm": float(np.linalg.norm(et[s]))} for s in range(N)]
     rows.sort(key=lambda r: -(r["change_rot_deg"] + r["change_trans_mm"]))
     return rows
+
+
+def _influence_reduced(G, C, X, setup, camera_z, noise_z, base_rot, base_trans, axis):
+    """Leave-one-out Monte Carlo of the 4-DOF closed form (``sensitivity(dof=4)``), common random
+    numbers, every left-out station of a group of trials solved as one batch.  A station is
+    essential when without it the translations no longer fix the rotation about the axis
+    (median ``phi_std_deg`` above :data:`handeye.reduced.MAX_PHI_STD_DEG`) or fewer than 3 remain."""
+    from ..reduced import MAX_PHI_STD_DEG
+    from .batch import solve_reduced_batch
+    from .results import perpendicular
+
+    N = len(G)
+    T = noise_z.shape[0]
+    keep = np.array([np.delete(np.arange(N), s) for s in range(N)])              # (N, N-1)
+    Gn, Cn = apply_noise(G, C, noise_z)                                           # (T, N, 4, 4)
+    group = max(1, CHUNK_MOTIONS // max(N * (N - 1), 1))                          # trials per batch
+    med_r, med_t, phi = np.empty((T, N)), np.empty((T, N)), np.empty((T, N))
+    for t0 in range(0, T, group):
+        Xs, ph = solve_reduced_batch(Gn[t0:t0 + group][:, keep], Cn[t0:t0 + group][:, keep], setup=setup,
+                                     camera_z=camera_z, progress=False)           # (t, N, 4, 4)
+        er, et = x_errors(Xs, X)
+        med_r[t0:t0 + group] = np.linalg.norm(er, axis=-1)
+        med_t[t0:t0 + group] = np.linalg.norm(perpendicular(et, axis), axis=-1)
+        phi[t0:t0 + group] = ph
+    rows = []
+    for s in range(N):
+        if N - 1 < 3 or not np.median(phi[:, s]) <= MAX_PHI_STD_DEG:
+            rows.append({"station": s, "essential": True, "influence_rot": None, "influence_trans": None})
+            continue
+        r, t = float(np.median(med_r[:, s])), float(np.median(med_t[:, s]))
+        rows.append({"station": s, "essential": False, "median_rot_deg_without": r, "median_trans_mm_without": t,
+                     "influence_rot": float(r / base_rot - 1.0), "influence_trans": float(t / base_trans - 1.0)})
+    rows.sort(key=lambda r: np.inf if r["essential"] else r["influence_rot"] + r["influence_trans"])
+    return rows
+
+
+def _data_influence_reduced(G, recorded, setup, camera_z, X_full, axis):
+    """Change of X when each station is left out of the recorded data, 4-DOF closed form (batched)."""
+    from .batch import solve_reduced_batch
+    from .results import perpendicular
+
+    N = len(G)
+    if N < 5:
+        return None
+    keep = np.array([np.delete(np.arange(N), s) for s in range(N)])
+    Xs, phi = solve_reduced_batch(G[keep], recorded[keep], setup=setup, camera_z=camera_z, progress=False)
+    if not np.all(np.isfinite(phi)):
+        return None
+    er, et = x_errors(Xs, X_full)
+    rows = [{"station": s, "change_rot_deg": float(np.linalg.norm(er[s])),
+             "change_trans_mm": float(np.linalg.norm(perpendicular(et[s], axis)))} for s in range(N)]
+    rows.sort(key=lambda r: -(r["change_rot_deg"] + r["change_trans_mm"]))
+    return rows

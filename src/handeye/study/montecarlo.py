@@ -5,12 +5,20 @@ from __future__ import annotations
 import numpy as np
 
 from ..solve import DEFAULT_METHOD
-from ..errors import HandEyeError
-from .batch import _check_geometry, solve_batch, station_pairs, x_errors
-from .influence import _data_influence, _influence
+from ..errors import DegenerateMotionError, HandEyeError, OptionError
+from .batch import (
+    _check_geometry,
+    reduced_geometry,
+    REDUCED_METHOD,
+    solve_batch,
+    solve_reduced_batch,
+    station_pairs,
+    x_errors,
+)
+from .influence import _data_influence, _data_influence_reduced, _influence, _influence_reduced
 from .noise import apply_noise, as_noise
 from .prediction import _predict, _prepare
-from .results import SensitivityResult
+from .results import perpendicular, SensitivityResult
 
 
 def sensitivity(
@@ -29,6 +37,8 @@ def sensitivity(
     influence_trials: int = 300,
     predict_first_order: bool = True,
     progress: bool | None = None,
+    dof: int = 6,
+    camera_z: float | None = None,
 ) -> SensitivityResult:
     """Monte Carlo noise sensitivity of X for a station set (Shiu & Ahmad's reply, 1991).
 
@@ -58,6 +68,18 @@ def sensitivity(
         Also compute :func:`predict` for the same geometry.
     progress : bool or None
         Progress bar (tqdm, if installed); None shows it for long runs on a terminal.
+    dof : {6, 4}
+        4: a robot that turns the tool about one axis only (SCARA, 4-axis palletizer;
+        :mod:`handeye.reduced`, docs/reduced.md).  Every trial is solved by the 4-DOF closed form
+        ``calibrate(dof=4)`` starts from (:func:`handeye.reduced.closed_form` on the absolute
+        poses, its own robot axis per trial, X's z taken from ``camera_z``); ``method`` and
+        ``pairing`` keep their defaults (the 6-DOF motion solvers do not apply).  The translation
+        error reported is the part perpendicular to the axis (the observable part); the part
+        along it is the given value's error alone.  The stations must be a 4-axis robot's
+        (rotations about one common axis within :data:`handeye.study.batch.MAX_OFF_AXIS_DEG`).
+    camera_z : float, optional
+        With ``dof=4``: the given z (metres) of X's translation in X's parent frame; default the
+        assumed X's (an exact given value).  Required when X is estimated from recorded data.
 
     Returns
     -------
@@ -66,12 +88,17 @@ def sensitivity(
     Raises
     ------
     HandEyeError
-        Bad noise model, bad poses, or a geometry that does not determine X (Lemma 2).
+        Bad noise model, bad poses, or a geometry that does not determine X (Lemma 2); with
+        ``dof=4`` also stations that are not a 4-axis robot's, and options that do not apply.
     """
     noise = as_noise(noise)
     trials = int(trials)
     if trials < 2:
         raise HandEyeError(f"trials must be >= 2, got {trials}")
+    if _study_dof(dof, camera_z, method, pairing, X) == 4:
+        return _sensitivity_reduced(base_T_gripper, cam_T_target, noise=noise, X=X, Z=Z, setup=setup, trials=trials,
+                                    seed=seed, influence=influence, influence_trials=influence_trials,
+                                    predict_first_order=predict_first_order, progress=progress, camera_z=camera_z)
     setup, G, C, X, Z, recorded = _prepare(base_T_gripper, cam_T_target, X, Z, setup, method, pairing)
     pairs = station_pairs(G, C, pairing)
     diag = _check_geometry(G, C, pairs, setup)
@@ -96,3 +123,76 @@ def sensitivity(
         n_motions=len(pairs), trials=trials, seed=seed, rot_deg=rot, trans_mm=trans,
         rot_axis_deg=er, trans_axis_mm=et, diagnostics=diag, influence=infl,
         data_influence=data_infl, prediction=pred)
+
+
+def _study_dof(dof, camera_z, method, pairing, X) -> int:
+    """Check the 4-DOF options of :func:`sensitivity`; the dof."""
+    if isinstance(dof, bool) or dof not in (4, 6):
+        raise OptionError(f"dof must be 6 (the full problem) or 4 (a robot that turns the tool about one axis only, "
+                          f"e.g. a SCARA), got {dof!r}")
+    if dof == 6:
+        if camera_z is not None:
+            raise OptionError("camera_z applies only with dof=4 (a 6-axis robot's data determine X completely)")
+        return 6
+    if method not in (DEFAULT_METHOD, REDUCED_METHOD):
+        raise OptionError(f"method={method!r} does not apply with dof=4: the 6-DOF motion solvers cannot solve a "
+                          "4-axis robot's data (Lemma 2 fails); the study runs the 4-DOF closed form")
+    if pairing != "auto":
+        raise OptionError(f"pairing={pairing!r} does not apply with dof=4: the 4-DOF closed form solves the absolute "
+                          "poses (no motions are paired)")
+    if camera_z is None and X is None:
+        raise OptionError("dof=4 with X estimated from recorded data needs camera_z: the z coordinate (metres) of "
+                          "X's translation in X's parent frame, which the data do not determine")
+    if camera_z is not None:
+        try:
+            z = float(camera_z)
+        except (TypeError, ValueError):
+            raise OptionError(f"camera_z must be a number of metres, got {camera_z!r}") from None
+        if not np.isfinite(z) or abs(z) > 100.0:
+            raise OptionError(f"camera_z must be a finite number of metres (|z| <= 100), got {camera_z!r}")
+    return 4
+
+
+def _sensitivity_reduced(base_T_gripper, cam_T_target, *, noise, X, Z, setup, trials, seed, influence,
+                         influence_trials, predict_first_order, progress, camera_z) -> SensitivityResult:
+    """:func:`sensitivity` with ``dof=4``: the 4-DOF closed form on every trial."""
+    from .. import reduced
+
+    red = {"dof": 4, "camera_z": camera_z}
+    setup, G, C, X, Z, recorded = _prepare(base_T_gripper, cam_T_target, X, Z, setup, DEFAULT_METHOD, "auto",
+                                           reduced=red)
+    axis = reduced_geometry(G, setup)
+    kX = np.asarray(axis["k_X"], float)
+    z_given = float(X[2, 3]) if camera_z is None else float(camera_z)
+    rng = np.random.default_rng(seed)
+    z = noise.draw(rng, (trials, len(G)))                  # (T, N, 12), one batch
+    Gn, Cn = apply_noise(G, C, z)
+    Xs, phi = solve_reduced_batch(Gn, Cn, setup=setup, camera_z=z_given, progress=progress)
+    if not np.median(phi) <= reduced.MAX_PHI_STD_DEG:
+        raise reduced._rotation_undetermined(float(np.median(phi)))
+    if not np.all(np.isfinite(phi)):
+        bad = np.flatnonzero(~np.isfinite(phi))
+        raise DegenerateMotionError(f"the 4-DOF closed form failed on {len(bad)} of {trials} trials (first: trial "
+                                    f"{int(bad[0])}): the noise leaves the rotation about the axis undetermined; "
+                                    "move the tool further around the axis or study less noise", "parallel_axes")
+    er, et = x_errors(Xs, X)
+    rot, trans = np.linalg.norm(er, axis=-1), np.linalg.norm(perpendicular(et, kX), axis=-1)
+    infl = []
+    if influence and len(G) >= 4:
+        Ti = min(trials, int(influence_trials))
+        infl = _influence_reduced(G, C, X, setup, z_given, z[:Ti], np.median(rot[:Ti]), np.median(trans[:Ti]), kX)
+    data_infl = None
+    if recorded is not None:
+        X_rec, phi_rec = solve_reduced_batch(G, recorded, setup=setup, camera_z=z_given, progress=False)
+        if np.isfinite(phi_rec):
+            data_infl = _data_influence_reduced(G, recorded, setup, z_given, X_rec, kX)
+    pred = (_predict(G, C, X, np.zeros((0, 2), int), setup, REDUCED_METHOD, noise, camera_z=z_given, axis=kX)
+            if predict_first_order else None)
+    frame = "gripper" if setup == "eye_in_hand" else "base"
+    given = {"dof": 4, "camera_z_m": z_given, "assumed_z_m": float(X[2, 3]), "frame": frame,
+             "what": f"z of X's translation in the {frame} frame (the position of X along the robot's rotation axis)",
+             "axis_X": np.round(kX, 12).tolist(), "axis_Z": np.round(axis["k_Z"], 12).tolist()}
+    return SensitivityResult(
+        X=X, setup=setup, method=REDUCED_METHOD, pairing="none (absolute poses)", noise=noise, n_stations=len(G),
+        n_motions=0, trials=trials, seed=seed, rot_deg=rot, trans_mm=trans, rot_axis_deg=er, trans_axis_mm=et,
+        diagnostics=None, influence=infl, data_influence=data_infl, prediction=pred, dof=4, given=given)

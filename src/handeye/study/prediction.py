@@ -10,7 +10,7 @@ from .. import motions, se3
 from ..calibration import target_pose
 from ..solve import DEFAULT_METHOD
 from ..errors import DegenerateMotionError, HandEyeError
-from .batch import _check_geometry, ideal_stations, solve_batch, station_pairs
+from .batch import _check_geometry, ideal_stations, REDUCED_METHOD, solve_batch, solve_reduced_batch, station_pairs
 from .noise import apply_noise, as_noise
 from .results import Prediction
 
@@ -19,7 +19,7 @@ from .results import Prediction
 JACOBIAN_STEP = 1e-6
 
 
-def _prepare(base_T_gripper, cam_T_target, X, Z, setup, method, pairing):
+def _prepare(base_T_gripper, cam_T_target, X, Z, setup, method, pairing, reduced=None):
     setup = motions.normalize_setup(setup)
     G = se3.check_poses(base_T_gripper, "base_T_gripper")
     if G.ndim != 3:
@@ -37,7 +37,7 @@ def _prepare(base_T_gripper, cam_T_target, X, Z, setup, method, pairing):
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            cal = calibrate(G, cam_T_target, setup=setup, method=method, pairing=pairing)
+            cal = calibrate(G, cam_T_target, setup=setup, method=method, pairing=pairing, **(reduced or {}))
         X = cal.X if X is None else X
         Z = cal.Z if Z is None else Z
     if cam_T_target is not None:
@@ -87,14 +87,18 @@ def predict(
     return _predict(G, C, X, pairs, setup, method, noise, step)
 
 
-def _predict(G, C, X, pairs, setup, method, noise, step=JACOBIAN_STEP) -> Prediction:
-    cov = predict_covariances(G[None], C[None], X, pairs, setup=setup, method=method, noise=noise, step=step)[0]
-    return Prediction(cov=cov, method=method, n_stations=len(G), n_motions=len(pairs))
+def _predict(G, C, X, pairs, setup, method, noise, step=JACOBIAN_STEP, *, camera_z=None, axis=None) -> Prediction:
+    cov = predict_covariances(G[None], C[None], X, pairs, setup=setup, method=method, noise=noise, step=step,
+                              camera_z=camera_z)[0]
+    return Prediction(cov=cov, method=method, n_stations=len(G), n_motions=len(pairs),
+                      axis=None if axis is None else np.asarray(axis, float))
 
 
-def predict_covariances(G, C, X, pairs, *, setup, method, noise, step=JACOBIAN_STEP) -> np.ndarray:
+def predict_covariances(G, C, X, pairs, *, setup, method, noise, step=JACOBIAN_STEP, camera_z=None) -> np.ndarray:
     """First-order covariances ``(S, 6, 6)`` of X for S station sets ``(S, N, 4, 4)`` at once
-    (see :func:`predict`); ``pairs`` are shared by all sets."""
+    (see :func:`predict`); ``pairs`` are shared by all sets.  ``method`` :data:`REDUCED_METHOD`
+    linearizes the 4-DOF closed form (:func:`solve_reduced_batch`, X's z held at ``camera_z``:
+    its row and column of the covariance are zero)."""
     S, N = G.shape[:2]
     var = np.diagonal(as_noise(noise).covariance(N), axis1=1, axis2=2).reshape(-1)   # (12 N,)
     cols = np.flatnonzero(var > 0)
@@ -104,8 +108,11 @@ def predict_covariances(G, C, X, pairs, *, setup, method, noise, step=JACOBIAN_S
     z[K + np.arange(K), cols] = -step
     z = z.reshape(2 * K, N, 12)
     Gn, Cn = apply_noise(G[:, None], C[:, None], z[None])       # (S, 2K, N, 4, 4)
-    Xs = solve_batch(Gn.reshape(-1, N, 4, 4), Cn.reshape(-1, N, 4, 4), pairs, setup=setup, method=method,
-                     progress=False).reshape(S, 2 * K, 4, 4)
+    if method == REDUCED_METHOD:
+        Xs = solve_reduced_batch(Gn, Cn, setup=setup, camera_z=camera_z, progress=False)[0]
+    else:
+        Xs = solve_batch(Gn.reshape(-1, N, 4, 4), Cn.reshape(-1, N, 4, 4), pairs, setup=setup, method=method,
+                         progress=False).reshape(S, 2 * K, 4, 4)
     dr = se3.log_so3(Xs[:, :K, :3, :3] @ np.swapaxes(Xs[:, K:, :3, :3], -1, -2))   # (S, K, 3)
     dt = Xs[:, :K, :3, 3] - Xs[:, K:, :3, 3]
     J = np.swapaxes(np.concatenate([dr, dt], axis=-1), -1, -2) / (2.0 * step)      # (S, 6, K)

@@ -35,19 +35,28 @@ def _histogram(v: np.ndarray, bins: int = HISTOGRAM_BINS) -> dict:
     return {"edges": edges.tolist(), "counts": counts.tolist()}
 
 
+def perpendicular(v: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """The part of vectors ``v`` ``(..., 3)`` perpendicular to the unit vector ``axis``."""
+    k = np.asarray(axis, float)
+    return v - (v @ k)[..., None] * k
+
+
 @dataclass
 class Prediction:
     """First-order covariance of the error of X (module docstring), rotation in rad, translation in m.
 
     ``cov`` is 6x6 over ``(e_r, e_t)``; ``std_rot_deg`` and ``std_trans_mm`` are per axis of
     the parent frame of X; ``median_rot_deg`` / ``median_trans_mm`` are the medians of the
-    error norms under the Gaussian with that covariance.
+    error norms under the Gaussian with that covariance.  ``axis`` (4-DOF studies, unit vector
+    in X's parent frame): the translation medians are those of the part of ``e_t`` perpendicular
+    to it (the observable part; X's position along the axis is given).
     """
 
     cov: np.ndarray
     method: str
     n_stations: int
     n_motions: int
+    axis: np.ndarray | None = None
 
     @property
     def std_rot_deg(self) -> np.ndarray:
@@ -72,6 +81,8 @@ class Prediction:
             z = np.random.default_rng(12345).standard_normal((20000, 6))
             lam, V = np.linalg.eigh(self.cov)
             e = z @ (V * np.sqrt(np.clip(lam, 0.0, None))).T
+            if self.axis is not None:
+                e[:, 3:] = perpendicular(e[:, 3:], self.axis)
             self._medians = (float(np.degrees(np.median(np.linalg.norm(e[:, :3], axis=1)))),
                              float(1e3 * np.median(np.linalg.norm(e[:, 3:], axis=1))))
         return self._medians
@@ -98,6 +109,8 @@ class Prediction:
                 "std_rot_deg": self.std_rot_deg.tolist(), "std_trans_mm": self.std_trans_mm.tolist(),
                 "rms_rot_deg": self.rms_rot_deg, "rms_trans_mm": self.rms_trans_mm,
                 "median_rot_deg": mr, "median_trans_mm": mt,
+                **({} if self.axis is None else {"axis": self.axis.tolist(), "median_trans_mm_is":
+                                                 "of the translation perpendicular to the axis"}),
                 "covariance": {"order": "rot x,y,z (rad), trans x,y,z (m), parent frame of X",
                                "matrix": self.cov.tolist()}}
 
@@ -122,6 +135,11 @@ class SensitivityResult:
         actual measurements, largest first.
     prediction : Prediction or None
         First-order covariance for the same geometry and noise.
+    dof, given
+        ``dof=4`` (a robot turning about one axis, :mod:`handeye.reduced`): ``trans_mm`` is the
+        error of X's translation perpendicular to the axis (``given["axis_X"]``), the observable
+        part; ``trans_axis_mm`` is the whole error, whose component along the axis comes from the
+        given value alone (``given["camera_z_m"]`` against the assumed X's z).
     """
 
     X: np.ndarray
@@ -141,6 +159,8 @@ class SensitivityResult:
     influence: list = field(default_factory=list)
     data_influence: list | None = None
     prediction: Prediction | None = None
+    dof: int = 6
+    given: dict | None = None
 
     @property
     def frames(self) -> tuple[str, str]:
@@ -149,12 +169,14 @@ class SensitivityResult:
     def to_dict(self) -> dict:
         """Plain data: settings, error statistics (deg, mm), influence, prediction."""
         fp = self.frames[0]
+        trans = ("|t_est - t_true|" if self.dof == 6 else
+                 "|t_est - t_true| perpendicular to the robot's axis (the observable part; X's z is given)")
         d = {
             "handeye_sensitivity": 1,
             "setup": self.setup, "method": self.method, "pairing": self.pairing,
             "n_stations": self.n_stations, "n_motions": self.n_motions, "trials": self.trials,
             "seed": self.seed, "noise": self.noise.to_dict(),
-            "error_definition": f"rotation: angle of R_est R_true^T; translation: |t_est - t_true|; "
+            "error_definition": f"rotation: angle of R_est R_true^T; translation: {trans}; "
                                 f"per axis in the {fp} frame (parent frame of X)",
             "rotation_deg": _stats(self.rot_deg),
             "translation_mm": _stats(self.trans_mm),
@@ -171,6 +193,9 @@ class SensitivityResult:
         }
         if self.data_influence is not None:
             d["data_influence"] = self.data_influence
+        if self.dof != 6:
+            d["dof"] = self.dof
+            d["given"] = dict(self.given or {})
         if self.diagnostics is not None:
             d["diagnostics"] = self.diagnostics.to_dict()
         if self.prediction is not None:
@@ -181,9 +206,18 @@ class SensitivityResult:
         """Readable multi-line summary (degrees, millimetres)."""
         r, t = _stats(self.rot_deg), _stats(self.trans_mm)
         fp = self.frames[0]
+        if self.dof == 6:
+            head = (f"handeye sensitivity: {self.setup.replace('_', '-')}, method {self.method}, {self.n_stations} "
+                    f"stations, {self.n_motions} motions ({self.pairing} pairing), {self.trials} trials, seed {self.seed}")
+        else:
+            g = self.given or {}
+            head = (f"handeye sensitivity: {self.setup.replace('_', '-')}, 4-axis robot (dof=4: the 4-DOF closed form "
+                    f"on the absolute poses), {self.n_stations} stations, {self.trials} trials, seed {self.seed}\n"
+                    f"GIVEN, not estimated: z of X's translation in the {fp} frame = {g.get('camera_z_m', float('nan')):.6f} m "
+                    f"(the assumed X has {g.get('assumed_z_m', float('nan')):.6f} m); translation error: the part "
+                    f"perpendicular to the robot's axis {np.round(g.get('axis_X', [np.nan] * 3), 4).tolist()}")
         lines = [
-            f"handeye sensitivity: {self.setup.replace('_', '-')}, method {self.method}, {self.n_stations} stations, "
-            f"{self.n_motions} motions ({self.pairing} pairing), {self.trials} trials, seed {self.seed}",
+            head,
             "X rotation error [deg]   : median {median:.4f}  p90 {p90:.4f}  p95 {p95:.4f}  p99 {p99:.4f}  max {max:.4f}".format(**r),
             "X translation error [mm] : median {median:.4f}  p90 {p90:.4f}  p95 {p95:.4f}  p99 {p99:.4f}  max {max:.4f}".format(**t),
             f"per-axis std ({fp} frame): rotation [deg] " + " ".join(f"{a} {s:.4f}" for a, s in zip(_AXES, self.rot_axis_deg.std(0)))

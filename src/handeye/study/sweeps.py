@@ -154,6 +154,8 @@ def sweep(
     angle_deg: float = 60.0,
     distance: float = 0.5,
     progress: bool | None = None,
+    dof: int = 6,
+    camera_z: float | None = None,
 ) -> Sweep:
     """Error of X versus one parameter, by Monte Carlo and first-order prediction.
 
@@ -177,6 +179,9 @@ def sweep(
         Default ``"reference"`` for the orbit sweeps, ``"auto"`` otherwise.
     angle_deg, distance, n_stations
         The fixed parameters of the orbit sweeps.
+    dof, camera_z
+        As in :func:`sensitivity`; ``dof=4`` sweeps the noise or the station count of the given
+        4-axis robot poses ``base_T_gripper`` (the orbit sweeps rotate about spread axes).
     """
     if kind not in SWEEPS:
         raise HandEyeError(f"unknown sweep {kind!r}; known sweeps: {', '.join(SWEEPS)}")
@@ -187,6 +192,11 @@ def sweep(
     X = DEFAULT_X if X is None else X
     Z = DEFAULT_Z if Z is None else Z
     orbit = kind in ("angle", "axes", "distance") or (kind == "noise" and base_T_gripper is None)
+    if dof == 4 and (orbit or base_T_gripper is None):
+        raise HandEyeError(f"a {kind} sweep with dof=4 needs the 4-axis robot's poses (base_T_gripper) and is one of "
+                           "noise, stations: the other sweeps rotate the tool about spread axes, which a 4-axis robot "
+                           "cannot")
+    reduced = {"dof": 4, "camera_z": camera_z} if dof == 4 else ({} if dof == 6 else {"dof": dof})
     pairing = pairing or ("reference" if orbit else "auto")
     M = n_stations - 1
     if kind == "stations":
@@ -219,7 +229,7 @@ def sweep(
             G = orbit_stations(np.full(M, np.radians(angle_deg)), spread_axes(M), distance=v, X=X, Z=Z, setup=setup)[0]
         try:
             res = sensitivity(G, noise=nz, X=X, Z=Z, setup=setup, method=method, pairing=pairing,
-                              trials=trials, seed=seed, influence=False, progress=progress)
+                              trials=trials, seed=seed, influence=False, progress=progress, **reduced)
         except DegenerateMotionError as e:
             rows.append({"value": v, "degenerate": True, "reason": str(e)})
             continue
