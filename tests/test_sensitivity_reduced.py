@@ -17,7 +17,7 @@ from conftest import seeded
 from test_reduced import _eye_to_hand, _noisy, _stations
 
 import handeye
-from handeye import cli, reduced, se3, simulate
+from handeye import cli, motions, reduced, se3, simulate
 from handeye.errors import DegenerateMotionError, HandEyeError, OptionError
 from handeye.plan import evaluate_plan
 from handeye.study import sensitivity, sweep
@@ -185,3 +185,55 @@ def test_cli_sensitivity_and_plan_evaluate_dof4(tmp_path, capsys):
                      "--dof", "4", "--camera-z", repr(float(st.X[2, 3])), "-o", str(result)]) == 0
     assert cli.main(["report", str(result), "--sensitivity", str(out), "-o", str(html)]) == 0
     assert "sensitivity-given" in html.read_text()
+
+
+def test_reduced_bound_free_robot_is_the_refinement_information_and_the_axis_model_is_lower():
+    """reduced_bound(robot="free") eliminates every true robot pose: it must equal the X block of the
+    summed station information with X's z held (the refinement's model, plan.x_covariance).  The
+    4-axis model (true robot rotations about one axis) has less nuisance: its bound is lower or
+    equal in every direction, strictly lower about the axis when the reported robot rotations carry
+    noise off the axis, and the same when the robot noise is about the axis only.  Noise-free
+    geometry: deterministic, no seed dependence beyond the station draw."""
+    from handeye.noise import Noise
+    from handeye.plan.information import reduced_bound, station_information, x_covariance
+
+    for setup in ("eye_in_hand", "eye_to_hand"):
+        st = _stations(seeded(13), 8, setup)
+        for rr, lower in ((np.radians(0.02), True), ((0.0, 0.0, np.radians(0.02)), False)):
+            nz = Noise(**dict(NOISE, robot_rot=rr))
+            ml = x_covariance(station_information(st.base_T_gripper, st.cam_T_target, st.X, st.Z, setup, nz).sum(0), 4)
+            free = reduced_bound(st.base_T_gripper, st.cam_T_target, st.X, st.Z, setup, nz, robot="free")
+            axis = reduced_bound(st.base_T_gripper, st.cam_T_target, st.X, st.Z, setup, nz)
+            np.testing.assert_allclose(free, ml, rtol=1e-4, atol=1e-16)
+            assert np.linalg.eigvalsh(ml - axis).min() > -1e-6 * np.abs(ml).max()
+            k = np.array(reduced.robot_axis(motions.robot_poses(st.base_T_gripper, setup))["k_X"])
+            gap = 1.0 - (k @ axis[:3, :3] @ k) / (k @ ml[:3, :3] @ k)
+            # eye-to-hand the robot's tilts act on the target through the short flange-target lever only
+            small = 0.02 if setup == "eye_in_hand" else 1e-4
+            assert (gap > small) if lower else (abs(gap) < 1e-3), (setup, gap)
+
+
+def test_scara_arm_reports_four_axis_poses_and_its_inverse_kinematics_is_exact():
+    rng = seeded(14)
+    arm = simulate.Arm.scara()
+    st = simulate.planar_stations(rng, 12)
+    q = arm.scara_ik(st.base_T_gripper, elbow=np.where(rng.uniform(size=12) < 0.5, 1.0, -1.0))
+    np.testing.assert_allclose(arm.fk(q), st.base_T_gripper, atol=1e-12)
+    # the prismatic joint's Jacobian column moves the flange along its axis, checked by differences
+    J, h = arm.jacobian(q[0]), 1e-6
+    for j in range(4):
+        dq = np.zeros(4)
+        dq[j] = h
+        Tp, Tm = arm.fk(q[0] + dq), arm.fk(q[0] - dq)
+        num = np.concatenate([se3.log_so3(Tp[:3, :3] @ Tm[:3, :3].T), Tp[:3, 3] - Tm[:3, 3]]) / (2 * h)
+        np.testing.assert_allclose(J[:, j], num, atol=1e-7)
+    rec = simulate.scara_stations(rng, 10)
+    assert reduced.robot_axis(rec.base_T_gripper)["off_axis_rms_deg"] < 1e-5          # nominal: exactly 4-axis
+    assert 1e-3 < reduced.robot_axis(rec.base_T_gripper_true)["off_axis_rms_deg"] < 0.5  # twist errors tilt it
+    err = np.array([se3.pose_error(a, b) for a, b in zip(rec.base_T_gripper, rec.base_T_gripper_true)])
+    assert 0.2 < np.median(err[:, 1]) < 10.0 and simulate.sees_front(rec.cam_T_target).all()
+    with pytest.raises(HandEyeError, match="scara_ik"):
+        arm.ik(rng, st.base_T_gripper[:2])
+    six = simulate.arm_planar_stations(rng, 8)
+    assert len(six.base_T_gripper) == 8 and reduced.robot_axis(six.base_T_gripper)["off_axis_rms_deg"] > 5.0
+    np.testing.assert_allclose(six.cam_T_target, se3.inv(six.X) @ se3.inv(six.base_T_gripper_true) @ six.Z, atol=1e-12)

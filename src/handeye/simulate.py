@@ -137,6 +137,8 @@ def planar_stations(
     tilt_deg: float = 0.0,
     height=(0.35, 0.5),
     reach: float = 0.15,
+    X: np.ndarray | None = None,
+    Z: np.ndarray | None = None,
 ) -> Stations:
     """``n`` noise-free eye-in-hand stations of a SCARA-like robot: the gripper points down and
     turns about the base z axis only (plus a tilt about a random horizontal axis, uniform in
@@ -144,12 +146,16 @@ def planar_stations(
 
     With ``tilt_deg=0`` every motion rotates about base z: Zhuang & Roth 1991, Lemma 2 fails, and
     the rotation of X about that axis and its translation along it are not determined.
+    ``X`` and ``Z`` (drawn when not given) let several calls share one camera and target.
     """
-    X = se3.make(se3.rot(rng.normal(size=3), np.radians(rng.uniform(5.0, 20.0))),
-                 rng.uniform(-0.06, 0.06, 3))
+    if X is None:
+        X = se3.make(se3.rot(rng.normal(size=3), np.radians(rng.uniform(5.0, 20.0))),
+                     rng.uniform(-0.06, 0.06, 3))
     down = se3.rot(np.array([1.0, 0.0, 0.0]), np.pi)                 # z pointing down
-    Z = se3.make(down @ se3.rot(np.array([0.0, 0.0, 1.0]), rng.uniform(-np.pi, np.pi)),
-                 np.array([0.5, 0.0, 0.0]) + rng.uniform(-0.02, 0.02, 3) * [1, 1, 0])
+    if Z is None:
+        Z = se3.make(down @ se3.rot(np.array([0.0, 0.0, 1.0]), rng.uniform(-np.pi, np.pi)),
+                     np.array([0.5, 0.0, 0.0]) + rng.uniform(-0.02, 0.02, 3) * [1, 1, 0])
+    X, Z = np.asarray(X, float), np.asarray(Z, float)
     phi = rng.uniform(-np.pi, np.pi, n)
     ax = rng.normal(size=(n, 3)) * [1, 1, 0]
     tilt = np.radians(rng.uniform(-tilt_deg, tilt_deg, n))
@@ -289,13 +295,43 @@ class Arm:
 
     Joint i contributes ``Rot_z(q_i + offset_i) Trans_z(d_i) Trans_x(a_i) Rot_x(alpha_i)``
     (Denavit & Hartenberg 1955; Spong, Hutchinson & Vidyasagar, *Robot Modeling and Control*,
-    eq. (3.10)); :meth:`fk` returns ``base_T_flange`` (the gripper frame here).
+    eq. (3.10)); :meth:`fk` returns ``base_T_flange`` (the gripper frame here).  A prismatic
+    joint (``prismatic[i]``) contributes ``Rot_z(offset_i) Trans_z(d_i + q_i) ...`` instead.
     """
 
     a: np.ndarray
     d: np.ndarray
     alpha: np.ndarray
     offset: np.ndarray
+    prismatic: np.ndarray | None = None
+
+    @classmethod
+    def scara(cls) -> "Arm":
+        """A SCARA (RRPR): two 0.35 m links turning about vertical axes 0.6 m above the table, the
+        quill sliding down (joint 3, metres) and the tool turning about it (joint 4); the flange's
+        z axis points down (Spong et al., Example 3.3's frame assignment)."""
+        return cls(a=np.array([0.35, 0.35, 0.0, 0.0]), d=np.array([0.6, 0.0, 0.0, 0.05]),
+                   alpha=np.array([0.0, np.pi, 0.0, 0.0]), offset=np.zeros(4),
+                   prismatic=np.array([False, False, True, False]))
+
+    def scara_ik(self, base_T_flange: np.ndarray, *, elbow=1.0) -> np.ndarray:
+        """Closed-form inverse kinematics ``(N, 4)`` of a SCARA of :meth:`scara`'s structure for
+        tool-down poses ``(N, 4, 4)`` (``R = Rot_z(psi) Rot_x(180 deg)``); ``elbow`` +-1 per pose
+        picks the elbow.  Poses out of reach raise."""
+        T = np.asarray(base_T_flange, float)
+        a1, a2 = self.a[0], self.a[1]
+        x, y, z = T[:, 0, 3], T[:, 1, 3], T[:, 2, 3]
+        c2 = (x**2 + y**2 - a1**2 - a2**2) / (2.0 * a1 * a2)
+        if np.any(np.abs(c2) > 1.0):
+            raise HandEyeError(f"scara_ik: {int(np.sum(np.abs(c2) > 1))} poses are out of the SCARA's reach")
+        s2 = np.broadcast_to(np.sign(elbow), c2.shape) * np.sqrt(1.0 - c2**2)
+        th1 = np.arctan2(y, x) - np.arctan2(a2 * s2, a1 + a2 * c2)
+        th2 = np.arctan2(s2, c2)
+        psi = np.arctan2(T[:, 1, 0], T[:, 0, 0])
+        th4 = th1 + th2 - self.offset[2] - psi
+        q3 = self.d[0] + self.d[1] - self.d[2] - self.d[3] - z
+        q = np.stack([th1 - self.offset[0], th2 - self.offset[1], q3, th4 - self.offset[3]], -1)
+        return np.angle(np.exp(1j * q)) * [1, 1, 0, 1] + q * [0, 0, 1, 0]
 
     @classmethod
     def ur10e(cls) -> "Arm":
@@ -312,14 +348,17 @@ class Arm:
         return Arm(a=self.a + rng.normal(scale=length_mm / 1000.0, size=k),
                    d=self.d + rng.normal(scale=length_mm / 1000.0, size=k),
                    alpha=self.alpha + rng.normal(scale=np.radians(twist_deg), size=k),
-                   offset=self.offset + rng.normal(scale=np.radians(joint_offset_deg), size=k))
+                   offset=self.offset + rng.normal(scale=np.radians(joint_offset_deg), size=k),
+                   prismatic=self.prismatic)
 
     def _links(self, q: np.ndarray) -> np.ndarray:
-        """Per-joint transforms ``(..., 6, 4, 4)`` for joint angles ``q`` ``(..., 6)``."""
-        th = np.asarray(q, float) + self.offset
+        """Per-joint transforms ``(..., k, 4, 4)`` for joint values ``q`` ``(..., k)``."""
+        q = np.asarray(q, float)
+        pr = np.zeros(len(self.a), bool) if self.prismatic is None else np.asarray(self.prismatic, bool)
+        th = np.where(pr, 0.0, q) + self.offset
         ct, st = np.cos(th), np.sin(th)
         ca, sa = np.broadcast_to(np.cos(self.alpha), th.shape), np.broadcast_to(np.sin(self.alpha), th.shape)
-        a, d = np.broadcast_to(self.a, th.shape), np.broadcast_to(self.d, th.shape)
+        a, d = np.broadcast_to(self.a, th.shape), self.d + np.where(pr, q, 0.0)
         T = np.zeros(th.shape + (4, 4))
         T[..., 0, 0], T[..., 0, 1], T[..., 0, 2], T[..., 0, 3] = ct, -st * ca, st * sa, a * ct
         T[..., 1, 0], T[..., 1, 1], T[..., 1, 2], T[..., 1, 3] = st, ct * ca, -ct * sa, a * st
@@ -328,11 +367,11 @@ class Arm:
         return T
 
     def frames(self, q: np.ndarray) -> np.ndarray:
-        """``base_T_link_k`` for k = 0..6 ``(..., 7, 4, 4)`` (k = 0: the base itself)."""
+        """``base_T_link_k`` for k = 0..K ``(..., K + 1, 4, 4)`` (k = 0: the base itself)."""
         L = self._links(q)
         out = np.empty(L.shape[:-3] + (len(self.a) + 1, 4, 4))
         out[..., 0, :, :] = np.eye(4)
-        for k in range(len(self.a)):            # 6 joints, vectorized over configurations
+        for k in range(len(self.a)):            # K joints, vectorized over configurations
             out[..., k + 1, :, :] = out[..., k, :, :] @ L[..., k, :, :]
         return out
 
@@ -346,7 +385,11 @@ class Arm:
         F = self.frames(q)
         z, o = F[..., :-1, :3, 2], F[..., :-1, :3, 3]
         p = F[..., -1:, :3, 3]
-        return np.swapaxes(np.concatenate([z, np.cross(z, p - o)], -1), -1, -2)
+        cols = np.concatenate([z, np.cross(z, p - o)], -1)
+        if self.prismatic is not None:          # a prismatic joint moves the flange along its z
+            pr = np.asarray(self.prismatic, bool)[:, None]
+            cols = np.where(pr, np.concatenate([np.zeros_like(z), z], -1), cols)
+        return np.swapaxes(cols, -1, -2)
 
     def ik(self, rng: np.random.Generator, base_T_flange: np.ndarray, *, starts: int = 3,
            iterations: int = 40, tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
@@ -357,6 +400,9 @@ class Arm:
         1e-7 m and rotation within 1e-7 rad); unreached rows hold the best attempt.
         """
 
+        if self.prismatic is not None and np.any(self.prismatic):
+            raise HandEyeError("Arm.ik: numerical inverse kinematics is for revolute 6-axis arms; a SCARA has "
+                               "scara_ik")
         T = np.asarray(base_T_flange, float)
         n = len(T)
         Td = np.repeat(T, starts, axis=0)
@@ -588,3 +634,75 @@ def rig_stations(rng: np.random.Generator, n: int, *, setup: str = "eye_in_hand"
             C[~seen] = np.nan
             out[(c, t)] = C
     return RigStations(G, out, X, Z, st.setup, st.base_T_gripper_true)
+
+
+def scara_stations(
+    rng: np.random.Generator,
+    n: int,
+    *,
+    arm: Arm | None = None,
+    joint_offset_deg: float = 0.05,
+    length_mm: float = 0.7,
+    twist_deg: float = 0.03,
+    arm_true: Arm | None = None,
+    X: np.ndarray | None = None,
+    Z: np.ndarray | None = None,
+) -> ArmStations:
+    """``n`` eye-in-hand stations of :func:`planar_stations` (tilt 0) recorded by a SCARA whose
+    reported poses carry kinematic error.
+
+    The SCARA (nominal ``arm``, default :meth:`Arm.scara`) reaches each planned pose (tool down,
+    turned about base z) by its closed-form inverse kinematics (either elbow, drawn at random) and
+    reports the nominal forward kinematics - exactly a 4-axis pose; where it really is comes from
+    the true arm (``arm_true``, default ``arm`` with Gaussian joint-offset, link-length and twist
+    errors of the given sigmas, as :func:`arm_stations`): its joint axes are off parallel by the
+    twist errors, so the true poses tilt a little (the data are then not exactly 4-DOF, as on a
+    real SCARA).  ``cam_T_target`` is exact for the true poses.
+    """
+    arm = Arm.scara() if arm is None else arm
+    if arm_true is None:
+        arm_true = arm.perturbed(rng, joint_offset_deg=joint_offset_deg, length_mm=length_mm, twist_deg=twist_deg)
+    st = planar_stations(rng, n, X=X, Z=Z)
+    q = arm.scara_ik(st.base_T_gripper, elbow=np.where(rng.uniform(size=n) < 0.5, 1.0, -1.0))
+    G_true = arm_true.fk(q)
+    C = se3.inv(st.X) @ se3.inv(G_true) @ st.Z
+    return ArmStations(base_T_gripper=arm.fk(q), cam_T_target=C, X=st.X, Z=st.Z, setup="eye_in_hand",
+                       base_T_gripper_true=G_true, joints=q, arm=arm, arm_true=arm_true)
+
+
+def arm_planar_stations(
+    rng: np.random.Generator,
+    n: int,
+    *,
+    tilt_deg: float = 30.0,
+    arm: Arm | None = None,
+    joint_offset_deg: float = 0.05,
+    length_mm: float = 0.7,
+    twist_deg: float = 0.03,
+    arm_true: Arm | None = None,
+) -> ArmStations:
+    """``n`` eye-in-hand stations of :func:`planar_stations` with the tool tilted by up to
+    ``tilt_deg`` (a 6-axis robot's version of a SCARA's stations), recorded by a 6-axis arm
+    (default a UR10e) with kinematic error, as :func:`arm_stations` records its views: inverse
+    kinematics on the true arm, the nominal forward kinematics reported.  Poses the arm cannot
+    reach are redrawn."""
+    arm = Arm.ur10e() if arm is None else arm
+    if arm_true is None:
+        arm_true = arm.perturbed(rng, joint_offset_deg=joint_offset_deg, length_mm=length_mm, twist_deg=twist_deg)
+    first = planar_stations(rng, 1, tilt_deg=tilt_deg)
+    X, Z = first.X, first.Z
+    G_parts, q_parts, have = [], [], 0
+    for _ in range(50):
+        st = planar_stations(rng, 2 * (n - have) + 4, tilt_deg=tilt_deg, X=X, Z=Z)
+        q, ok = arm_true.ik(rng, st.base_T_gripper)
+        q_parts.append(q[ok])
+        have += int(ok.sum())
+        if have >= n:
+            break
+    else:
+        raise HandEyeError("arm_planar_stations: the arm cannot reach the requested poses")
+    q = np.concatenate(q_parts)[:n]
+    G_true = arm_true.fk(q)
+    C = se3.inv(X) @ se3.inv(G_true) @ Z
+    return ArmStations(base_T_gripper=arm.fk(q), cam_T_target=C, X=X, Z=Z, setup="eye_in_hand",
+                       base_T_gripper_true=G_true, joints=q, arm=arm, arm_true=arm_true)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import se3
 from ..motions import robot_poses
 from ..refinement.model import _jacobians
 from ..study import as_noise
@@ -114,3 +115,85 @@ def _prior(F: np.ndarray) -> np.ndarray:
     """A vanishing prior that keeps the information invertible before X is determined."""
     scale = np.trace(F, axis1=-2, axis2=-1).mean() / 12.0 if len(F) else 1.0
     return 1e-9 * scale * np.eye(12)
+
+
+#: Robot models of :func:`reduced_bound`.
+ROBOT_MODELS = ("axis", "free")
+
+
+def reduced_bound(G, C, X, Z, setup: str, noise, *, robot: str = "axis", step: float = 1e-6) -> np.ndarray:
+    """Cramer-Rao bound ``(6, 6)`` of X ``[dtheta, dt]`` for a 4-axis robot, X's z given (zero rows).
+
+    The Fisher information of the *whole* recording (robot and sensor poses, ``12 N``
+    observations in the noise frames of :mod:`handeye.noise`, the given ``noise``) at the
+    noise-free stations ``G``, ``C``, with the unknowns: X (but its z, which the user gives),
+    Z, and the true robot poses as nuisance parameters.  ``robot="axis"``: the true robot poses
+    are a 4-axis robot's, ``R_Gi = Exp(u) Rot(k, psi_i) R_Gi,0 Exp(v)`` (a common axis ``k`` in the
+    base frame tilted by ``u``, a common tool tilt ``v`` perpendicular to the gripper's axis, a
+    turn ``psi_i`` and a position ``t_Gi`` per station: ``4 N + 4`` nuisance parameters), which is
+    what the data of a SCARA are; ``robot="free"``: every true robot pose is free (``6 N``), which
+    gives the information :func:`station_information` sums (the refinement's model, eliminating
+    the robot noise per station) - a check of this function.  The bound is ``F^-1``'s X block
+    (Rao 1945; Cramer 1946): with ``"axis"`` it is lower along the rotation about the axis when
+    the robot's reported rotations carry noise off the axis (the data then show that noise for
+    what it is).  The information is formed by central differences of the observations, all
+    ``2 p`` perturbed parameter vectors at once.
+    """
+    from ..reduced import fixed_directions, robot_axis
+
+    if robot not in ROBOT_MODELS:
+        from ..errors import OptionError
+
+        raise OptionError(f"robot must be one of {ROBOT_MODELS}, got {robot!r}")
+    noise = as_noise(noise)
+    G, C = np.asarray(G, float), np.asarray(C, float)
+    X, Z = np.asarray(X, float), np.asarray(Z, float)
+    n = len(G)
+    R0, t0 = G[:, :3, :3], G[:, :3, 3]
+    held = np.flatnonzero(fixed_directions(12)[0][:6])              # X's z translation
+    keepX = np.setdiff1d(np.arange(6), held)
+    if robot == "axis":
+        ax = robot_axis(G)                                            # on G itself: k in base, k_g in gripper
+        k_b, k_g = np.asarray(ax["k_Z"]), np.asarray(ax["k_X"])
+        Bu = np.linalg.svd(np.eye(3) - np.outer(k_b, k_b))[0][:, :2]
+        Bv = np.linalg.svd(np.eye(3) - np.outer(k_g, k_g))[0][:, :2]
+        p_robot = 4 + 4 * n
+    else:
+        p_robot = 6 * n
+    p = len(keepX) + 6 + p_robot
+
+    def observe(th):                                                  # (B, p) -> (B, n, 12)
+        B = len(th)
+        xv = np.zeros((B, 6))
+        xv[:, keepX] = th[:, :len(keepX)]
+        o = len(keepX)
+        zv = th[:, o:o + 6]
+        o += 6
+        Xs = se3.make(se3.exp_so3(xv[:, :3]) @ X[:3, :3], X[:3, 3] + xv[:, 3:])
+        Zs = se3.make(se3.exp_so3(zv[:, :3]) @ Z[:3, :3], Z[:3, 3] + zv[:, 3:])
+        if robot == "axis":
+            u, v = th[:, o:o + 2] @ Bu.T, th[:, o + 2:o + 4] @ Bv.T
+            dpsi, dp = th[:, o + 4:o + 4 + n], th[:, o + 4 + n:].reshape(B, n, 3)
+            R = (se3.exp_so3(u)[:, None] @ se3.rot(np.broadcast_to(k_b, (B, n, 3)), dpsi) @ R0
+                 @ se3.exp_so3(v)[:, None])
+            Gs = se3.make(R, t0 + dp)
+        else:
+            e = th[:, o:].reshape(B, n, 6)
+            Gs = se3.make(R0 @ se3.exp_so3(e[..., :3]), t0 + e[..., 3:])
+        Cs = se3.inv(Xs)[:, None] @ robot_poses(Gs, setup, inverse=True) @ Zs[:, None]
+        return np.concatenate([se3.log_so3(np.swapaxes(R0, -1, -2) @ Gs[..., :3, :3]), Gs[..., :3, 3] - t0,
+                               se3.log_so3(Cs[..., :3, :3] @ np.swapaxes(C[:, :3, :3], -1, -2)),
+                               Cs[..., :3, 3] - C[:, :3, 3]], -1)
+
+    d = step * np.eye(p)
+    J = (observe(d) - observe(-d)) / (2.0 * step)                      # (p, n, 12)
+    S = noise.covariance(n)                                          # (n, 12, 12)
+    lam, V = np.linalg.eigh(S)
+    # a zero sigma makes its observation exact: a variance 1e-8 of the largest stands for it
+    W = (V / np.maximum(lam, 1e-8 * lam.max())[:, None, :]) @ np.swapaxes(V, -1, -2)
+    Jn = np.transpose(J, (1, 2, 0))                                   # (n, 12, p)
+    F = np.einsum("nip,nij,njq->pq", Jn, W, Jn)
+    cov = np.linalg.inv(F)[: len(keepX), : len(keepX)]
+    out = np.zeros((6, 6))
+    out[np.ix_(keepX, keepX)] = cov
+    return 0.5 * (out + out.T)
