@@ -122,6 +122,7 @@ def calibrate(
     seed: int = 0,
     dof: int = 6,
     camera_z: float | None = None,
+    camera_yaw: float | None = None,
 ) -> Calibration:
     """Hand-eye calibration from absolute poses.
 
@@ -175,6 +176,12 @@ def calibrate(
         camera's height above the flange, eye-in-hand, or above the robot base, eye-to-hand),
         from CAD or a touch measurement.  The result marks it as given (``result.given``) and
         its covariance has zero variance along it.
+    camera_yaw : float, optional
+        With ``dof=4``, for stations whose translations do not fix X's rotation about the axis
+        (the tool turns about the axis without moving around it): that rotation, given as the
+        yaw (radians) of X's rotation in X's parent frame (``R_X = Rz(yaw) Ry(pitch) Rx(roll)``,
+        ROS / URDF rpy; :func:`handeye.reduced.yaw`), e.g. the camera's mounting angle about the
+        flange from CAD.  Held like ``camera_z`` (zero variance along it, marked as given).
 
     Returns
     -------
@@ -214,7 +221,7 @@ def calibrate(
             f"{len(G)} stations give at most one independent motion; Zhuang & Roth 1991, Theorem 1 "
             "needs two motions with non-parallel axes: record at least 3 stations", "too_few_motions")
     _check_stations_move(G)
-    reduced_opts = _reduced_options(dof, camera_z, estimate_scale)
+    reduced_opts = _reduced_options(dof, camera_z, estimate_scale, camera_yaw)
     noise = as_noise(noise)                 # a Noise: given, or the components to estimate
     n = len(G)
     inl = np.ones(n, bool)
@@ -322,8 +329,8 @@ def _poor_fit(rot_deg: np.ndarray, trans_mm: np.ndarray, cam_T_target: np.ndarra
             "doctor' (inverted poses, units, setup) or reject outlier stations with robust=True")
 
 
-def _reduced_options(dof, camera_z, estimate_scale) -> dict | None:
-    """Check ``dof`` / ``camera_z`` (:func:`calibrate`); ``None`` for the full problem."""
+def _reduced_options(dof, camera_z, estimate_scale, camera_yaw=None) -> dict | None:
+    """Check ``dof`` / ``camera_z`` / ``camera_yaw`` (:func:`calibrate`); ``None`` for the full problem."""
     from . import reduced
     from .errors import OptionError
 
@@ -331,9 +338,18 @@ def _reduced_options(dof, camera_z, estimate_scale) -> dict | None:
         raise OptionError(f"dof must be one of {reduced.DOFS} (6: the full problem; 4: a robot that turns the tool "
                           f"about one axis only, e.g. a SCARA), got {dof!r}")
     if dof == 6:
-        if camera_z is not None:
-            raise OptionError("camera_z applies only with dof=4 (a 6-axis robot's data determine X completely)")
+        if camera_z is not None or camera_yaw is not None:
+            raise OptionError(f"{'camera_z' if camera_z is not None else 'camera_yaw'} applies only with dof=4 (a 6-axis "
+                              "robot's data determine X completely)")
         return None
+    yaw = None
+    if camera_yaw is not None:
+        try:
+            yaw = float(camera_yaw)
+        except (TypeError, ValueError):
+            raise OptionError(f"camera_yaw must be a number of radians, got {camera_yaw!r}") from None
+        if not np.isfinite(yaw) or abs(yaw) > 2 * np.pi:
+            raise OptionError(f"camera_yaw must be a finite angle in radians (|yaw| <= 2 pi), got {camera_yaw!r}")
     if camera_z is None:
         raise OptionError("dof=4 needs camera_z: the z coordinate (metres) of X's translation in X's parent frame, "
                           "which no data of a robot turning about one axis determine (from CAD or a touch measurement)")
@@ -346,7 +362,7 @@ def _reduced_options(dof, camera_z, estimate_scale) -> dict | None:
     if estimate_scale:
         raise OptionError("estimate_scale is not available with dof=4: the 4-DOF closed form that starts the "
                           "refinement assumes metric sensor translations (the default scale check still runs)")
-    return {"dof": 4, "camera_z": z}
+    return {"dof": 4, "camera_z": z, "camera_yaw": yaw}
 
 
 def _reduced_start(Gi, Ci, setup, pairing, reference, opts):
@@ -360,12 +376,17 @@ def _reduced_start(Gi, Ci, setup, pairing, reference, opts):
     m = motions.build(Gi, Ci, setup=setup, pairing=pairing, reference=reference)
     A, B, pairs = m.A, m.B, m.pairs
     diag = diagnostics.check_motions(m, emit=False, single_axis=True)
-    X, Z, info = reduced.closed_form(P, Ci, opts["camera_z"], axis)
+    yaw = opts.get("camera_yaw")
+    X, Z, info = reduced.closed_form(P, Ci, opts["camera_z"], axis, camera_yaw=yaw)
     diag.sigma_min_G = None
     given = {"dof": 4, "camera_z_m": opts["camera_z"], "frame": frame,
              "what": f"z of X's translation in the {frame} frame (the position of X along the robot's rotation axis)",
              "axis_X": np.round(axis["k_X"], 12).tolist(), "axis_Z": np.round(axis["k_Z"], 12).tolist(),
              "off_axis_rms_deg": axis["off_axis_rms_deg"]}
+    if yaw is not None:
+        given.update(camera_yaw_deg=float(np.degrees(yaw)),
+                     what_yaw=f"yaw of X's rotation in the {frame} frame (R = Rz(yaw) Ry(pitch) Rx(roll), ROS rpy: "
+                              "the rotation of X about the robot's axis)")
     return X, Z, diag, A, B, pairs, given
 
 
@@ -381,13 +402,25 @@ def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, l
         from . import reduced
 
         X, Z, diag, A, B, pairs, given = _reduced_start(Gi, Ci, setup, pairing, reference, reduced_opts)
+        yaw = reduced_opts.get("camera_yaw")
         rf = None
         if refine:
             sub = noise.subset(inl)
-            rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss, fixed=reduced.fixed_directions(12))
+            rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss,
+                                fixed=reduced.fixed_directions(12, None if yaw is None else X))
+            for _ in range(3 if yaw is not None else 0):
+                # the yaw is held to first order: set it exactly, then refine from there (its drift
+                # is second order in the step, 1e-7 rad after the first refinement)
+                if abs(np.angle(np.exp(1j * (float(reduced.yaw(rf.X[:3, :3])) - yaw)))) < 1e-12:
+                    break
+                X1 = reduced.hold_yaw(rf.X, np.asarray(given["axis_X"]), yaw)
+                rf = _refine.refine(Gi, Ci, X1, rf.Z, setup=setup, noise=sub, loss=loss,
+                                    fixed=reduced.fixed_directions(12, X1),
+                                    theta0=(rf.kind, rf.theta) if rf.noise_estimated else None)
             X, Z = rf.X, rf.Z
+        Xh = X if yaw is not None else None
         return {"X": X, "Z": Z, "scale": 1.0, "rf": rf, "diag": diag, "n_motions": len(A), "A": A, "B": B,
-                "pairs": pairs, "given": given, "fixed": reduced.fixed_directions,
+                "pairs": pairs, "given": given, "fixed": lambda p: reduced.fixed_directions(p, Xh),
                 "warnings": list(dict.fromkeys(diag.warnings))}
     # the one motion representation of this fit: every rotation converted once, shared by the
     # Lemma 2 checks, the solver, the half-turn check, sigma_min(G), the planarity test and the
@@ -480,7 +513,7 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
     if rf is not None and not rf.noise_estimated:
         from scipy.special import chdtrc          # chi2.sf without importing scipy.stats
 
-        dof = 6 * len(G) - rf.covariance_full.shape[0] + (1 if fit.get("fixed") else 0)
+        dof = 6 * len(G) - rf.covariance_full.shape[0] + (len(fit["fixed"](12)) if fit.get("fixed") else 0)
         p = float(chdtrc(dof, rf.cost))
         if p < GIVEN_NOISE_ALPHA:
             m = (f"the residuals are far beyond the given noise (chi-square {rf.cost:.4g} on {dof} degrees of freedom, "

@@ -61,7 +61,44 @@ def _rotation_undetermined(phi_std_deg: float) -> DegenerateMotionError:
         "the rotation of X about the robot's axis is not determined: the tool turns about the axis without "
         f"moving around it ({how}). Record "
         "stations with the tool at different places around the axis (different joint 1 and 2 angles of a SCARA), "
-        "at least 10 cm apart", "parallel_axes")
+        "at least 10 cm apart, or give that angle (camera_yaw=, the yaw of X's rotation, from CAD)", "parallel_axes")
+
+
+def yaw(R: np.ndarray) -> np.ndarray:
+    """The yaw of rotations ``(..., 3, 3)`` (radians): ``atan2(R[1, 0], R[0, 0])``, the ``yaw`` of
+    ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (ROS / URDF rpy), i.e. the angle about z of the first axis
+    (the camera's x axis for X) projected on the xy plane.  ``Rot(z, d) R`` has yaw ``yaw + d``."""
+    R = np.asarray(R, float)
+    return np.arctan2(R[..., 1, 0], R[..., 0, 0])
+
+
+def _angle_for_yaw(k: np.ndarray, R0: np.ndarray, value) -> np.ndarray:
+    """The angle ``phi`` ``(...)`` with ``yaw(Rot(k, phi) R0) = value``: the first column
+    ``c(phi) = Rot(k, phi) R0 e_x`` must lie in the half plane at angle ``value`` about z,
+    ``n . c(phi) = 0`` (``n = (-sin v, cos v, 0)``), which Rodrigues' formula makes
+    ``A + B cos phi + C sin phi = 0``; of its two roots the one with ``m . c > 0``
+    (``m = (cos v, sin v, 0)``).  Raises when the camera's x axis is (nearly) along the axis."""
+    v = np.asarray(value, float)
+    w = R0[..., :, 0]
+    kw = np.einsum("...i,...i->...", k, w)
+    n = np.stack([-np.sin(v), np.cos(v), np.zeros_like(v)], -1)
+    m = np.stack([np.cos(v), np.sin(v), np.zeros_like(v)], -1)
+    perp, cross = w - kw[..., None] * k, np.cross(k, w)
+    A = kw * np.einsum("...i,...i->...", n, k)
+    B, C = np.einsum("...i,...i->...", n, perp), np.einsum("...i,...i->...", n, cross)
+    rho = np.hypot(B, C)
+    if np.any(rho < 1e-6) or np.any(np.abs(A) > rho):
+        raise HandEyeError("camera_yaw cannot be met: the camera's x axis is (nearly) along the robot's axis, or "
+                           "the axis is too far from z for that yaw; the yaw of X's rotation does not fix its rotation "
+                           "about the axis")
+    delta, gamma = np.arctan2(C, B), np.arccos(np.clip(-A / rho, -1.0, 1.0))
+    best, score = None, None
+    for phi in (delta + gamma, delta - gamma):
+        c = (kw[..., None] * k + np.cos(phi)[..., None] * perp + np.sin(phi)[..., None] * cross)
+        sc = np.einsum("...i,...i->...", m, c)
+        best = phi if best is None else np.where(sc > score, phi, best)
+        score = sc if score is None else np.maximum(sc, score)
+    return best
 
 
 def _mean_rotation(R: np.ndarray) -> np.ndarray:
@@ -161,7 +198,8 @@ def _lstsq(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x, Ri @ np.swapaxes(Ri, -1, -2)
 
 
-def closed_form(P: np.ndarray, C: np.ndarray, camera_z, axis: dict | None = None, *, check: bool = True):
+def closed_form(P: np.ndarray, C: np.ndarray, camera_z, axis: dict | None = None, *, check: bool = True,
+                camera_yaw=None):
     """Closed-form 4-DOF solution of ``P_i X C_i = Z`` for a robot that turns about one axis.
 
     Parameters
@@ -179,6 +217,10 @@ def closed_form(P: np.ndarray, C: np.ndarray, camera_z, axis: dict | None = None
     check : bool
         Raise when the rotation about the axis is not determined (``phi_std_deg`` above
         :data:`MAX_PHI_STD_DEG`); batched callers pass ``False`` and read ``phi_std_deg``.
+    camera_yaw : float or ndarray (...), optional
+        The rotation of X about the axis given (radians): the :func:`yaw` of X's rotation
+        (``R_X = Rz(yaw) Ry(pitch) Rx(roll)``), for stations whose translations do not fix it
+        (the tool turns in place).  The angle is then not estimated (``phi_std_deg`` 0).
 
     Returns
     -------
@@ -224,22 +266,26 @@ def closed_form(P: np.ndarray, C: np.ndarray, camera_z, axis: dict | None = None
     M[..., 1] = (RP @ np.cross(kX[..., None, :], v)[..., None])[..., 0]
     M[..., 2:5] = RP
     M[..., 5:8] = -np.eye(3)
-    rhs = (-tP - kv[..., None] * kZ[..., None, :]).reshape(lead + (3 * n,))   # R_Pi k_X = k_Z
-    A = M.reshape(lead + (3 * n, 8))
-    # the free direction (t_X, t_Z) = (k_X, k_Z) is removed: solve in its complement
-    Q = _complement(np.concatenate([np.zeros(lead + (2,)), kX, kZ], -1) / np.sqrt(2.0))
-    y, H = _lstsq(A @ Q, rhs)
-    u = np.einsum("...ij,...j->...i", Q, y)
-    res = rhs - np.einsum("...mi,...i->...m", A, u)
-    cs = (Q[..., :2, :] @ H @ np.swapaxes(Q[..., :2, :], -1, -2)) * (
-        np.einsum("...m,...m->...", res, res) / max(3 * n - 7, 1))[..., None, None]
-    rho = np.hypot(u[..., 0], u[..., 1])
-    dirn = np.stack([-u[..., 1], u[..., 0]], -1) / np.where(rho > 0, rho, 1.0)[..., None]
-    var = np.clip(np.einsum("...i,...ij,...j->...", dirn, cs, dirn), 0.0, None)
-    phi_std = np.where(rho > 1e-12, np.degrees(np.sqrt(var) / np.where(rho > 0, rho, 1.0)), np.inf)
-    if check and np.any(phi_std > MAX_PHI_STD_DEG):
-        raise _rotation_undetermined(float(np.max(phi_std)))
-    RX = se3.rot(kX, np.arctan2(u[..., 1], u[..., 0])) @ R0
+    if camera_yaw is not None:
+        phi_std = np.zeros(lead)
+        RX = se3.rot(kX, _angle_for_yaw(kX, R0, camera_yaw)) @ R0
+    else:
+        rhs = (-tP - kv[..., None] * kZ[..., None, :]).reshape(lead + (3 * n,))   # R_Pi k_X = k_Z
+        A = M.reshape(lead + (3 * n, 8))
+        # the free direction (t_X, t_Z) = (k_X, k_Z) is removed: solve in its complement
+        Q = _complement(np.concatenate([np.zeros(lead + (2,)), kX, kZ], -1) / np.sqrt(2.0))
+        y, H = _lstsq(A @ Q, rhs)
+        u = np.einsum("...ij,...j->...i", Q, y)
+        res = rhs - np.einsum("...mi,...i->...m", A, u)
+        cs = (Q[..., :2, :] @ H @ np.swapaxes(Q[..., :2, :], -1, -2)) * (
+            np.einsum("...m,...m->...", res, res) / max(3 * n - 7, 1))[..., None, None]
+        rho = np.hypot(u[..., 0], u[..., 1])
+        dirn = np.stack([-u[..., 1], u[..., 0]], -1) / np.where(rho > 0, rho, 1.0)[..., None]
+        var = np.clip(np.einsum("...i,...ij,...j->...", dirn, cs, dirn), 0.0, None)
+        phi_std = np.where(rho > 1e-12, np.degrees(np.sqrt(var) / np.where(rho > 0, rho, 1.0)), np.inf)
+        if check and np.any(phi_std > MAX_PHI_STD_DEG):
+            raise _rotation_undetermined(float(np.max(phi_std)))
+        RX = se3.rot(kX, np.arctan2(u[..., 1], u[..., 0])) @ R0
     # translations with phi fixed, in the complement of the free direction
     B = M[..., 2:].reshape(lead + (3 * n, 6))
     rhs2 = (-tP - (RP @ np.einsum("...ij,...nj->...ni", RX, tC)[..., None])[..., 0]).reshape(lead + (3 * n,))
@@ -252,9 +298,25 @@ def closed_form(P: np.ndarray, C: np.ndarray, camera_z, axis: dict | None = None
     return se3.make(RX, tX), se3.make(RZ, tZ), info
 
 
-def fixed_directions(p: int) -> np.ndarray:
-    """The refinement's held tangent direction ``(1, p)``: ``dt_X . e_z = 0`` (parameters
-    ``[dtheta_X, dt_X, dtheta_Z, dt_Z (, ds)]``, :func:`handeye.refine.station_jacobians`)."""
-    F = np.zeros((1, p))
+def fixed_directions(p: int, X: np.ndarray | None = None) -> np.ndarray:
+    """The refinement's held tangent directions ``(m, p)`` (parameters
+    ``[dtheta_X, dt_X, dtheta_Z, dt_Z (, ds)]``, :func:`handeye.refine.station_jacobians`):
+    ``dt_X . e_z = 0``; with ``X`` (the rotation about the axis given, ``camera_yaw``) also
+    ``g . dtheta_X = 0`` with ``g = c x n`` the gradient of the :func:`yaw` of ``Exp(dtheta) R_X``
+    (``c`` the first column of ``R_X``, ``n = (-sin yaw, cos yaw, 0)``, divided by the length of
+    ``c`` in the xy plane): the yaw is held to first order, :func:`hold_yaw` restores it exactly."""
+    F = np.zeros((1 if X is None else 2, p))
     F[0, 5] = 1.0
+    if X is not None:
+        c = np.asarray(X, float)[:3, 0]
+        v = float(yaw(np.asarray(X, float)[:3, :3]))
+        F[1, :3] = np.cross(c, [-np.sin(v), np.cos(v), 0.0]) / max(float(np.hypot(c[0], c[1])), 1e-300)
     return F
+
+
+def hold_yaw(X: np.ndarray, k: np.ndarray, value: float) -> np.ndarray:
+    """X turned about the axis ``k`` (X's parent frame) so that its :func:`yaw` is ``value``
+    exactly (its translation kept): the refinement holds the yaw to first order only."""
+    X = np.array(X, float)
+    X[:3, :3] = se3.rot(k, float(_angle_for_yaw(np.asarray(k, float), X[:3, :3], value))) @ X[:3, :3]
+    return X

@@ -445,6 +445,10 @@ class Calibration:
             lines.append(f"GIVEN, not estimated ({g['dof']}-axis robot): {g['what']} = {g['camera_z_m']:.6f} m "
                          f"(robot axis {' '.join(f'{v:.4f}' for v in g['axis_X'])} in the {g['frame']} frame); "
                          "its uncertainty is that of the value you gave, not included above")
+            if "camera_yaw_deg" in g:
+                lines.append(f"GIVEN, not estimated ({g['dof']}-axis robot): {g.get('what_yaw', 'yaw of X')} = "
+                             f"{g['camera_yaw_deg']:.6f} deg; its uncertainty is that of the value you gave, not "
+                             "included above")
         if self.inliers is not None:
             o = d["outliers"]
             lines.append(f"robust: {o['n_rejected']} of {self.n_stations} stations rejected")

@@ -32,6 +32,7 @@ PARAMETER_FLAGS = {
     "parent": "--parent-frame",
     "child": "--child-frame",
     "estimate_scale": "--estimate-scale",
+    "camera_yaw": "--camera-yaw",
     "refine": "--no-refine",             # refine=False
 }
 #: Options whose parameter is False in the library's words (``refine=False`` is ``--no-refine``).

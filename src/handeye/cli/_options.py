@@ -113,6 +113,9 @@ def _add_estimation(p) -> None:
                    help="with --dof 4: the z coordinate of X's translation in X's parent frame (the camera's height "
                         "above the flange, eye-in-hand, or above the base, eye-to-hand), from CAD or a touch "
                         "measurement; always metres")
+    g.add_argument("--camera-yaw", type=float, default=None, metavar="DEG",
+                   help="with --dof 4, when the tool only turns about the axis without moving around it: the yaw of "
+                        "X's rotation in X's parent frame (R = Rz(yaw) Ry(pitch) Rx(roll), ROS rpy), degrees, from CAD")
 
 
 def _estimation(args) -> dict:
@@ -135,10 +138,18 @@ def _estimation(args) -> dict:
                       sensor_rot=math.radians(args.sensor_noise[0]), sensor_trans=(lat, lat, depth))
     if args.camera_z is not None and args.dof != 4:
         raise UsageError("--camera-z goes with --dof 4 (a 6-axis robot's data determine X completely)")
+    if getattr(args, "camera_yaw", None) is not None and args.dof != 4:
+        raise UsageError("--camera-yaw goes with --dof 4 and --camera-z (a 6-axis robot's data determine X completely)")
     if args.dof == 4 and args.camera_z is None:
         raise UsageError("--dof 4 needs --camera-z METRES: the z coordinate of X's translation in X's parent frame, "
                          "which no data of a robot turning about one axis determine (docs/reduced.md)")
     reduced = {"dof": 4, "camera_z": args.camera_z} if args.dof == 4 else {}
+    if args.dof == 4 and getattr(args, "camera_yaw", None) is not None:
+        import math
+
+        if not math.isfinite(args.camera_yaw) or abs(args.camera_yaw) > 360.0:
+            raise UsageError(f"--camera-yaw takes degrees in -360..360, got {args.camera_yaw}")
+        reduced["camera_yaw"] = math.radians(args.camera_yaw)
     return dict(refine=not args.no_refine, noise=noise, loss=args.loss, robust=args.robust,
                 estimate_scale=args.estimate_scale, seed=args.seed, **reduced)
 

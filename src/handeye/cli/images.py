@@ -23,7 +23,8 @@ def _run_calibrate_images(args) -> int:
                                         ("--sensor-noise", args.sensor_noise),
                                         ("--estimate-scale", args.estimate_scale), ("--loss", args.loss != "linear"),
                                         ("--noise", args.noise != "auto"),
-                                        ("--dof", args.dof is not None), ("--camera-z", args.camera_z is not None)) if on]
+                                        ("--dof", args.dof is not None), ("--camera-z", args.camera_z is not None),
+                                        ("--camera-yaw", args.camera_yaw is not None)) if on]
     if pose_level:
         raise UsageError(f"{', '.join(pose_level)} apply to pose inputs, not to --images: images are refined on "
                          "their pixels (pixel noise and robot pose error estimated from the fit; give a known "

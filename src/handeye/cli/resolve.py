@@ -43,6 +43,8 @@ def _run_resolve(args) -> int:
         args.dof, args.camera_z = int(cal.given["dof"]), float(cal.given["camera_z_m"])
     elif args.dof is None and args.camera_z is not None and cal.given:
         args.dof = int(cal.given["dof"])
+    if args.dof == 4 and args.camera_yaw is None and cal.given and "camera_yaw_deg" in cal.given:
+        args.camera_yaw = float(cal.given["camera_yaw_deg"])      # and its given yaw
     options = _estimation(args)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

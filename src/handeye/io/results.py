@@ -449,6 +449,10 @@ def _given(v) -> None:
         _nums(_need(g, key, "given"), f"given.{key}", 3)
     if "off_axis_rms_deg" in g:
         _num(g["off_axis_rms_deg"], "given.off_axis_rms_deg", lo=0.0)
+    if "camera_yaw_deg" in g:
+        if abs(_num(g["camera_yaw_deg"], "given.camera_yaw_deg")) > 360.0:
+            raise _Bad("given.camera_yaw_deg", f"{g['camera_yaw_deg']!r}; expected an angle in -360..360 degrees")
+        _str(_need(g, "what_yaw", "given"), "given.what_yaw", max_len=10_000)
 
 
 def _check_result(data) -> dict:

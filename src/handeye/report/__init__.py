@@ -211,10 +211,18 @@ def _given(data: dict) -> str:
         axis = " ".join(f"{float(v):.4f}" for v in g["axis_X"])
     except (KeyError, TypeError, ValueError):
         return _generic(g, key="given")
+    yaw = ""
+    if "camera_yaw_deg" in g:
+        try:
+            yaw = (f" Also {escape(str(g.get('what_yaw', 'the yaw of X')))} = {float(g['camera_yaw_deg']):.6f} deg "
+                   "(the rotation of X about the robot's axis, which these stations do not determine); an error of "
+                   "e in it turns X about the axis by e.")
+        except (TypeError, ValueError):
+            yaw = f" Also the yaw of X: {escape(str(g.get('camera_yaw_deg')))} (not a number)."
     return (f"<p class='warn' id='given'><b>Given, not estimated</b> ({escape(str(g.get('dof')))}-axis robot): "
             f"{escape(str(g.get('what', '')))} = {escape(value)} (robot axis {escape(axis)} in the "
             f"{escape(str(g.get('frame', '')))} frame). The uncertainty above does not include the error of this "
-            "value: an error of d along the axis moves X and Z by d along it.</p>")
+            f"value: an error of d along the axis moves X and Z by d along it.{yaw}</p>")
 
 
 def _uncertainty(data: dict) -> str:

@@ -107,12 +107,13 @@ MAX_OFF_AXIS_DEG = 1.0
 
 
 def solve_reduced_batch(G: np.ndarray, C: np.ndarray, *, setup: str, camera_z: float,
-                        progress: bool | None = None, chunk_motions: int = CHUNK_MOTIONS):
+                        progress: bool | None = None, chunk_motions: int = CHUNK_MOTIONS, camera_yaw=None):
     """The 4-DOF closed form (:func:`handeye.reduced.closed_form`) of every problem of station stacks
     ``(..., N, 4, 4)``: X ``(..., 4, 4)`` and the rotation-about-the-axis std ``phi_std_deg`` ``(...)``.
 
     Each problem finds its own robot axis (:func:`handeye.reduced.robot_axis`), as
-    ``calibrate(dof=4)`` does on its data; X's z is ``camera_z``.  Chunks of
+    ``calibrate(dof=4)`` does on its data; X's z is ``camera_z`` (and its yaw ``camera_yaw`` when
+    given, :func:`handeye.reduced.closed_form`).  Chunks of
     ``chunk_motions // N`` problems bound memory (the closed form holds ``3 N x 8`` per problem).
     """
     from .. import reduced
@@ -129,8 +130,8 @@ def solve_reduced_batch(G: np.ndarray, C: np.ndarray, *, setup: str, camera_z: f
             P = motions.robot_poses(Gf[s:s + step], setup)
             with np.errstate(all="ignore"):
                 try:
-                    Xs, _, info = reduced.closed_form(P, Cf[s:s + step], camera_z, check=False)
-                except np.linalg.LinAlgError:
+                    Xs, _, info = reduced.closed_form(P, Cf[s:s + step], camera_z, check=False, camera_yaw=camera_yaw)
+                except (np.linalg.LinAlgError, HandEyeError):
                     Xs, info = np.full((len(P), 4, 4), np.nan), {"phi_std_deg": np.full(len(P), np.inf)}
             X[s:s + step], phi[s:s + step] = Xs, info["phi_std_deg"]
             if bar is not None:

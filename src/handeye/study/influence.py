@@ -77,7 +77,7 @@ def _data_influence(G, recorded, setup, method, pairing, X_full):
     return rows
 
 
-def _influence_reduced(G, C, X, setup, camera_z, noise_z, base_rot, base_trans, axis):
+def _influence_reduced(G, C, X, setup, camera_z, noise_z, base_rot, base_trans, axis, camera_yaw=None):
     """Leave-one-out Monte Carlo of the 4-DOF closed form (``sensitivity(dof=4)``), common random
     numbers, every left-out station of a group of trials solved as one batch.  A station is
     essential when without it the translations no longer fix the rotation about the axis
@@ -94,7 +94,7 @@ def _influence_reduced(G, C, X, setup, camera_z, noise_z, base_rot, base_trans, 
     med_r, med_t, phi = np.empty((T, N)), np.empty((T, N)), np.empty((T, N))
     for t0 in range(0, T, group):
         Xs, ph = solve_reduced_batch(Gn[t0:t0 + group][:, keep], Cn[t0:t0 + group][:, keep], setup=setup,
-                                     camera_z=camera_z, progress=False)           # (t, N, 4, 4)
+                                     camera_z=camera_z, progress=False, camera_yaw=camera_yaw)   # (t, N, 4, 4)
         er, et = x_errors(Xs, X)
         med_r[t0:t0 + group] = np.linalg.norm(er, axis=-1)
         med_t[t0:t0 + group] = np.linalg.norm(perpendicular(et, axis), axis=-1)
@@ -111,7 +111,7 @@ def _influence_reduced(G, C, X, setup, camera_z, noise_z, base_rot, base_trans, 
     return rows
 
 
-def _data_influence_reduced(G, recorded, setup, camera_z, X_full, axis):
+def _data_influence_reduced(G, recorded, setup, camera_z, X_full, axis, camera_yaw=None):
     """Change of X when each station is left out of the recorded data, 4-DOF closed form (batched)."""
     from .batch import solve_reduced_batch
     from .results import perpendicular
@@ -120,7 +120,8 @@ def _data_influence_reduced(G, recorded, setup, camera_z, X_full, axis):
     if N < 5:
         return None
     keep = np.array([np.delete(np.arange(N), s) for s in range(N)])
-    Xs, phi = solve_reduced_batch(G[keep], recorded[keep], setup=setup, camera_z=camera_z, progress=False)
+    Xs, phi = solve_reduced_batch(G[keep], recorded[keep], setup=setup, camera_z=camera_z, progress=False,
+                                  camera_yaw=camera_yaw)
     if not np.all(np.isfinite(phi)):
         return None
     er, et = x_errors(Xs, X_full)

@@ -39,6 +39,7 @@ def sensitivity(
     progress: bool | None = None,
     dof: int = 6,
     camera_z: float | None = None,
+    camera_yaw: float | None = None,
 ) -> SensitivityResult:
     """Monte Carlo noise sensitivity of X for a station set (Shiu & Ahmad's reply, 1991).
 
@@ -80,6 +81,9 @@ def sensitivity(
     camera_z : float, optional
         With ``dof=4``: the given z (metres) of X's translation in X's parent frame; default the
         assumed X's (an exact given value).  Required when X is estimated from recorded data.
+    camera_yaw : float, optional
+        With ``dof=4``: X's rotation about the axis given too, as the yaw (radians) of X's
+        rotation (``calibrate(camera_yaw=...)``, for stations where the tool turns in place).
 
     Returns
     -------
@@ -95,10 +99,11 @@ def sensitivity(
     trials = int(trials)
     if trials < 2:
         raise HandEyeError(f"trials must be >= 2, got {trials}")
-    if _study_dof(dof, camera_z, method, pairing, X) == 4:
+    if _study_dof(dof, camera_z, method, pairing, X, camera_yaw) == 4:
         return _sensitivity_reduced(base_T_gripper, cam_T_target, noise=noise, X=X, Z=Z, setup=setup, trials=trials,
                                     seed=seed, influence=influence, influence_trials=influence_trials,
-                                    predict_first_order=predict_first_order, progress=progress, camera_z=camera_z)
+                                    predict_first_order=predict_first_order, progress=progress, camera_z=camera_z,
+                                    camera_yaw=camera_yaw)
     setup, G, C, X, Z, recorded = _prepare(base_T_gripper, cam_T_target, X, Z, setup, method, pairing)
     pairs = station_pairs(G, C, pairing)
     diag = _check_geometry(G, C, pairs, setup)
@@ -125,15 +130,23 @@ def sensitivity(
         data_influence=data_infl, prediction=pred)
 
 
-def _study_dof(dof, camera_z, method, pairing, X) -> int:
+def _study_dof(dof, camera_z, method, pairing, X, camera_yaw=None) -> int:
     """Check the 4-DOF options of :func:`sensitivity`; the dof."""
     if isinstance(dof, bool) or dof not in (4, 6):
         raise OptionError(f"dof must be 6 (the full problem) or 4 (a robot that turns the tool about one axis only, "
                           f"e.g. a SCARA), got {dof!r}")
     if dof == 6:
-        if camera_z is not None:
-            raise OptionError("camera_z applies only with dof=4 (a 6-axis robot's data determine X completely)")
+        if camera_z is not None or camera_yaw is not None:
+            raise OptionError(f"{'camera_z' if camera_z is not None else 'camera_yaw'} applies only with dof=4 (a "
+                              "6-axis robot's data determine X completely)")
         return 6
+    if camera_yaw is not None:
+        try:
+            ok = np.isfinite(float(camera_yaw)) and abs(float(camera_yaw)) <= 2 * np.pi
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise OptionError(f"camera_yaw must be a finite angle in radians (|yaw| <= 2 pi), got {camera_yaw!r}")
     if method not in (DEFAULT_METHOD, REDUCED_METHOD):
         raise OptionError(f"method={method!r} does not apply with dof=4: the 6-DOF motion solvers cannot solve a "
                           "4-axis robot's data (Lemma 2 fails); the study runs the 4-DOF closed form")
@@ -154,11 +167,13 @@ def _study_dof(dof, camera_z, method, pairing, X) -> int:
 
 
 def _sensitivity_reduced(base_T_gripper, cam_T_target, *, noise, X, Z, setup, trials, seed, influence,
-                         influence_trials, predict_first_order, progress, camera_z) -> SensitivityResult:
+                         influence_trials, predict_first_order, progress, camera_z,
+                         camera_yaw=None) -> SensitivityResult:
     """:func:`sensitivity` with ``dof=4``: the 4-DOF closed form on every trial."""
     from .. import reduced
 
-    red = {"dof": 4, "camera_z": camera_z}
+    yaw = None if camera_yaw is None else float(camera_yaw)
+    red = {"dof": 4, "camera_z": camera_z, **({} if yaw is None else {"camera_yaw": yaw})}
     setup, G, C, X, Z, recorded = _prepare(base_T_gripper, cam_T_target, X, Z, setup, DEFAULT_METHOD, "auto",
                                            reduced=red)
     axis = reduced_geometry(G, setup)
@@ -167,7 +182,7 @@ def _sensitivity_reduced(base_T_gripper, cam_T_target, *, noise, X, Z, setup, tr
     rng = np.random.default_rng(seed)
     z = noise.draw(rng, (trials, len(G)))                  # (T, N, 12), one batch
     Gn, Cn = apply_noise(G, C, z)
-    Xs, phi = solve_reduced_batch(Gn, Cn, setup=setup, camera_z=z_given, progress=progress)
+    Xs, phi = solve_reduced_batch(Gn, Cn, setup=setup, camera_z=z_given, progress=progress, camera_yaw=yaw)
     if not np.median(phi) <= reduced.MAX_PHI_STD_DEG:
         raise reduced._rotation_undetermined(float(np.median(phi)))
     if not np.all(np.isfinite(phi)):
@@ -180,18 +195,23 @@ def _sensitivity_reduced(base_T_gripper, cam_T_target, *, noise, X, Z, setup, tr
     infl = []
     if influence and len(G) >= 4:
         Ti = min(trials, int(influence_trials))
-        infl = _influence_reduced(G, C, X, setup, z_given, z[:Ti], np.median(rot[:Ti]), np.median(trans[:Ti]), kX)
+        infl = _influence_reduced(G, C, X, setup, z_given, z[:Ti], np.median(rot[:Ti]), np.median(trans[:Ti]), kX, yaw)
     data_infl = None
     if recorded is not None:
-        X_rec, phi_rec = solve_reduced_batch(G, recorded, setup=setup, camera_z=z_given, progress=False)
+        X_rec, phi_rec = solve_reduced_batch(G, recorded, setup=setup, camera_z=z_given, progress=False,
+                                             camera_yaw=yaw)
         if np.isfinite(phi_rec):
-            data_infl = _data_influence_reduced(G, recorded, setup, z_given, X_rec, kX)
-    pred = (_predict(G, C, X, np.zeros((0, 2), int), setup, REDUCED_METHOD, noise, camera_z=z_given, axis=kX)
-            if predict_first_order else None)
+            data_infl = _data_influence_reduced(G, recorded, setup, z_given, X_rec, kX, yaw)
+    pred = (_predict(G, C, X, np.zeros((0, 2), int), setup, REDUCED_METHOD, noise, camera_z=z_given, axis=kX,
+                     camera_yaw=yaw) if predict_first_order else None)
     frame = "gripper" if setup == "eye_in_hand" else "base"
     given = {"dof": 4, "camera_z_m": z_given, "assumed_z_m": float(X[2, 3]), "frame": frame,
              "what": f"z of X's translation in the {frame} frame (the position of X along the robot's rotation axis)",
              "axis_X": np.round(kX, 12).tolist(), "axis_Z": np.round(axis["k_Z"], 12).tolist()}
+    if yaw is not None:
+        from ..reduced import yaw as yaw_of
+
+        given.update(camera_yaw_deg=float(np.degrees(yaw)), assumed_yaw_deg=float(np.degrees(yaw_of(X[:3, :3]))))
     return SensitivityResult(
         X=X, setup=setup, method=REDUCED_METHOD, pairing="none (absolute poses)", noise=noise, n_stations=len(G),
         n_motions=0, trials=trials, seed=seed, rot_deg=rot, trans_mm=trans, rot_axis_deg=er, trans_axis_mm=et,

@@ -87,14 +87,16 @@ def predict(
     return _predict(G, C, X, pairs, setup, method, noise, step)
 
 
-def _predict(G, C, X, pairs, setup, method, noise, step=JACOBIAN_STEP, *, camera_z=None, axis=None) -> Prediction:
+def _predict(G, C, X, pairs, setup, method, noise, step=JACOBIAN_STEP, *, camera_z=None, axis=None,
+             camera_yaw=None) -> Prediction:
     cov = predict_covariances(G[None], C[None], X, pairs, setup=setup, method=method, noise=noise, step=step,
-                              camera_z=camera_z)[0]
+                              camera_z=camera_z, camera_yaw=camera_yaw)[0]
     return Prediction(cov=cov, method=method, n_stations=len(G), n_motions=len(pairs),
                       axis=None if axis is None else np.asarray(axis, float))
 
 
-def predict_covariances(G, C, X, pairs, *, setup, method, noise, step=JACOBIAN_STEP, camera_z=None) -> np.ndarray:
+def predict_covariances(G, C, X, pairs, *, setup, method, noise, step=JACOBIAN_STEP, camera_z=None,
+                        camera_yaw=None) -> np.ndarray:
     """First-order covariances ``(S, 6, 6)`` of X for S station sets ``(S, N, 4, 4)`` at once
     (see :func:`predict`); ``pairs`` are shared by all sets.  ``method`` :data:`REDUCED_METHOD`
     linearizes the 4-DOF closed form (:func:`solve_reduced_batch`, X's z held at ``camera_z``:
@@ -109,7 +111,7 @@ def predict_covariances(G, C, X, pairs, *, setup, method, noise, step=JACOBIAN_S
     z = z.reshape(2 * K, N, 12)
     Gn, Cn = apply_noise(G[:, None], C[:, None], z[None])       # (S, 2K, N, 4, 4)
     if method == REDUCED_METHOD:
-        Xs = solve_reduced_batch(Gn, Cn, setup=setup, camera_z=camera_z, progress=False)[0]
+        Xs = solve_reduced_batch(Gn, Cn, setup=setup, camera_z=camera_z, progress=False, camera_yaw=camera_yaw)[0]
     else:
         Xs = solve_batch(Gn.reshape(-1, N, 4, 4), Cn.reshape(-1, N, 4, 4), pairs, setup=setup, method=method,
                          progress=False).reshape(S, 2 * K, 4, 4)

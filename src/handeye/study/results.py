@@ -216,6 +216,9 @@ class SensitivityResult:
                     f"GIVEN, not estimated: z of X's translation in the {fp} frame = {g.get('camera_z_m', float('nan')):.6f} m "
                     f"(the assumed X has {g.get('assumed_z_m', float('nan')):.6f} m); translation error: the part "
                     f"perpendicular to the robot's axis {np.round(g.get('axis_X', [np.nan] * 3), 4).tolist()}")
+            if "camera_yaw_deg" in g:
+                head += (f"\nGIVEN, not estimated: yaw of X's rotation (ROS rpy) = {g['camera_yaw_deg']:.6f} deg "
+                         f"(the assumed X has {g.get('assumed_yaw_deg', float('nan')):.6f} deg)")
         lines = [
             head,
             "X rotation error [deg]   : median {median:.4f}  p90 {p90:.4f}  p95 {p95:.4f}  p99 {p99:.4f}  max {max:.4f}".format(**r),
