@@ -13,6 +13,9 @@ For each station count, ``--trials`` data sets of each kind, noise estimated (de
   result), i.e. the 6-DOF estimator with the information the SCARA user supplies;
 * OpenCV's Park and Tsai methods on the SCARA data (what users get today).
 
+Coverage of the 95 % bounds of both calibrations; in (B) X is judged against a reference X, the
+same calibration on 300 stations of the same simulated arm (as ``bench_rig.py`` does).
+
 Two error models: (A) Gaussian pose noise of the one noise model (robot 0.02 deg / 0.2 mm,
 camera 0.05 deg, 0.3 mm lateral, 0.9 mm depth), for which the Cramer-Rao bound (CRB) applies:
 4-DOF: ``plan.information.reduced_bound`` (the true robot poses a 4-axis robot's: common axis, a
@@ -87,57 +90,92 @@ def _opencv(st, method):
     return se3.make(R, t.ravel())
 
 
-def _data(rng, n, model):
-    """(SCARA stations, tilted stations), noisy, with the noise-free ones for the bound."""
-    if model == "noise":
-        a, b = simulate.planar_stations(rng, n), simulate.planar_stations(rng, n, tilt_deg=30.0)
-        return (simulate.add_noise(rng, a, **NOISE), a), (simulate.add_noise(rng, b, **NOISE), b)
-    a, b = simulate.scara_stations(rng, n), simulate.arm_planar_stations(rng, n, tilt_deg=30.0)
-    return (simulate.add_noise(rng, a, **SENSOR), None), (simulate.add_noise(rng, b, **SENSOR), None)
+def _fit(st, ref):
+    """4-DOF on the SCARA stations, 6-DOF and the z-given refit on the tilted ones."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cal = handeye.calibrate(st.base_T_gripper, st.cam_T_target, dof=4, camera_z=st.X[2, 3])
+        six = handeye.calibrate(ref.base_T_gripper, ref.cam_T_target)
+        X0 = six.X.copy()
+        X0[2, 3] = ref.X[2, 3]
+        fair = refine(ref.base_T_gripper, ref.cam_T_target, X0, six.Z, fixed=reduced.fixed_directions(12))
+    return cal, six, fair
+
+
+def _covered(cal, X_ref):
+    u = cal.to_dict()["uncertainty"]["X"]
+    r, t = se3.pose_error(cal.X, X_ref)
+    return r <= u["bound_rotation_deg"], t <= u["bound_translation_mm"]
+
+
+#: Reference stations per simulated arm (model B): X judged against the calibration on them.
+REFERENCE_STATIONS = 300
 
 
 def run(counts, trials, seed, model):
+    """Model "noise": per station count, ``trials`` fresh data sets (with their CRB).  Model "arm":
+    ``trials`` simulated arms (a SCARA and a UR10e each), each recording REFERENCE_STATIONS stations
+    (X judged against the calibration on them, as bench_rig does) and one data set per count."""
     import cv2
 
     nz = Noise(**NOISE)
-    rows = []
-    for n in counts:
-        rng = np.random.default_rng(seed + n + (0 if model == "noise" else 7919))
-        E = {k: [] for k in KINDS}
-        B = {k: [] for k in KINDS}
-        cover, refused, cvp, cvt = [], 0, [], []
+    acc = {n: {"E": {k: [] for k in KINDS}, "T": {k: [] for k in KINDS}, "B": {k: [] for k in KINDS},
+               "cover4": [], "cover6": [], "refused": 0, "park": [], "tsai": []} for n in counts}
+
+    def record(n, st, ref, X4, X6, st0=None, ref0=None):
+        a = acc[n]
+        try:
+            cal, six, fair = _fit(st, ref)
+        except HandEyeError:
+            a["refused"] += 1
+            return
+        for k, est, Xr, Xt in (("4dof", cal.X, X4, st.X), ("6dof", six.X, X6, ref.X), ("fair", fair.X, X6, ref.X)):
+            a["E"][k].append(_err(est, Xr))
+            a["T"][k].append(_err(est, Xt))
+        a["cover4"].append(_covered(cal, X4))
+        a["cover6"].append(_covered(six, X6))
+        a["park"].append(se3.pose_error(_opencv(st, cv2.CALIB_HAND_EYE_PARK), X4))
+        a["tsai"].append(se3.pose_error(_opencv(st, cv2.CALIB_HAND_EYE_TSAI), X4))
+        if st0 is not None:
+            a["B"]["4dof"].append(reduced_bound(st0.base_T_gripper, st0.cam_T_target, st0.X, st0.Z, "eye_in_hand", nz))
+            F = station_information(ref0.base_T_gripper, ref0.cam_T_target, ref0.X, ref0.Z, "eye_in_hand", nz).sum(0)
+            a["B"]["6dof"].append(x_covariance(F, 6))
+            a["B"]["fair"].append(x_covariance(F, 4))
+
+    if model == "noise":
+        for n in counts:
+            rng = np.random.default_rng(seed + n)
+            for _ in range(trials):
+                a0, b0 = simulate.planar_stations(rng, n), simulate.planar_stations(rng, n, tilt_deg=30.0)
+                st, ref = simulate.add_noise(rng, a0, **NOISE), simulate.add_noise(rng, b0, **NOISE)
+                record(n, st, ref, st.X, ref.X, a0, b0)
+    else:
+        rng = np.random.default_rng(seed + 7919)
         for _ in range(trials):
-            (st, st0), (ref, ref0) = _data(rng, n, model)
+            sc = simulate.scara_stations(rng, REFERENCE_STATIONS)
+            ur = simulate.arm_planar_stations(rng, REFERENCE_STATIONS, tilt_deg=30.0)
+            scn, urn = simulate.add_noise(rng, sc, **SENSOR), simulate.add_noise(rng, ur, **SENSOR)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                try:
-                    cal = handeye.calibrate(st.base_T_gripper, st.cam_T_target, dof=4, camera_z=st.X[2, 3])
-                    six = handeye.calibrate(ref.base_T_gripper, ref.cam_T_target)
-                except HandEyeError:
-                    refused += 1
-                    continue
-                X0 = six.X.copy()
-                X0[2, 3] = ref.X[2, 3]
-                fair = refine(ref.base_T_gripper, ref.cam_T_target, X0, six.Z, fixed=reduced.fixed_directions(12))
-            E["4dof"].append(_err(cal.X, st.X))
-            E["6dof"].append(_err(six.X, ref.X))
-            E["fair"].append(_err(fair.X, ref.X))
-            u = cal.to_dict()["uncertainty"]["X"]
-            r_all, t_all = se3.pose_error(cal.X, st.X)
-            cover.append((r_all <= u["bound_rotation_deg"], t_all <= u["bound_translation_mm"]))
-            cvp.append(se3.pose_error(_opencv(st, cv2.CALIB_HAND_EYE_PARK), st.X))
-            cvt.append(se3.pose_error(_opencv(st, cv2.CALIB_HAND_EYE_TSAI), st.X))
-            if st0 is not None:
-                B["4dof"].append(reduced_bound(st0.base_T_gripper, st0.cam_T_target, st0.X, st0.Z, "eye_in_hand", nz))
-                F = station_information(ref0.base_T_gripper, ref0.cam_T_target, ref0.X, ref0.Z, "eye_in_hand", nz).sum(0)
-                B["6dof"].append(x_covariance(F, 6))
-                B["fair"].append(x_covariance(F, 4))
+                X4 = handeye.calibrate(scn.base_T_gripper, scn.cam_T_target, dof=4, camera_z=sc.X[2, 3]).X
+                X6 = handeye.calibrate(urn.base_T_gripper, urn.cam_T_target).X
+            for n in counts:
+                st = simulate.add_noise(rng, simulate.scara_stations(rng, n, arm_true=sc.arm_true, X=sc.X, Z=sc.Z),
+                                        **SENSOR)
+                ref = simulate.add_noise(rng, simulate.arm_planar_stations(rng, n, tilt_deg=30.0, arm_true=ur.arm_true,
+                                                                           X=ur.X, Z=ur.Z), **SENSOR)
+                record(n, st, ref, X4, X6)
+    rows = []
+    for n in counts:
+        a = acc[n]
         brng = np.random.default_rng(1)
-        med = {k: np.median(_parts(np.array(E[k])), axis=0) for k in KINDS}
-        crb = {k: _crb_medians(B[k], brng) if B[k] else np.full(4, np.nan) for k in KINDS}
-        cv = np.array(cover, float)
-        rows.append({"n": n, "sets": len(E["4dof"]), "med": med, "crb": crb, "cover": cv.mean(0), "refused": refused,
-                     "park": np.median(np.array(cvp), 0), "tsai": np.median(np.array(cvt), 0)})
+        med = {k: np.median(_parts(np.array(a["E"][k])), axis=0) for k in KINDS}
+        truth = {k: np.median(_parts(np.array(a["T"][k])), axis=0) for k in KINDS}
+        crb = {k: _crb_medians(a["B"][k], brng) if a["B"][k] else np.full(4, np.nan) for k in KINDS}
+        rows.append({"n": n, "sets": len(a["E"]["4dof"]), "med": med, "truth": truth, "crb": crb,
+                     "cover4": np.array(a["cover4"], float).mean(0), "cover6": np.array(a["cover6"], float).mean(0),
+                     "refused": a["refused"], "park": np.median(np.array(a["park"]), 0),
+                     "tsai": np.median(np.array(a["tsai"]), 0)})
         print(n, {k: np.round(med[k], 4).tolist() for k in KINDS}, {k: np.round(crb[k], 4).tolist() for k in KINDS},
               flush=True)
     return rows
@@ -165,8 +203,11 @@ def _tables(rows, bound: bool):
         line += [g(m["4dof"][3]), g(m["6dof"][3]), g(m["4dof"][3] / m["6dof"][3])]
         if bound:
             line += [g(c["4dof"][3] / c["6dof"][3]), g(m["4dof"][3] / c["4dof"][3]), g(m["6dof"][3] / c["6dof"][3])]
-        line += [g(r["cover"][0]), g(r["cover"][1]), r["refused"], f"{r['park'][0]:.3g} / {r['park'][1]:.4g}",
-                 f"{r['tsai'][0]:.3g} / {r['tsai'][1]:.4g}"]
+        line += [f"{r['cover4'][0]:.2f} / {r['cover4'][1]:.2f}", f"{r['cover6'][0]:.2f} / {r['cover6'][1]:.2f}"]
+        if not bound:
+            t = r["truth"]
+            line += [f"{t['4dof'][2]:.4g} / {t['4dof'][3]:.4g}", f"{t['6dof'][2]:.4g} / {t['6dof'][3]:.4g}"]
+        line += [r["refused"], f"{r['park'][0]:.3g} / {r['park'][1]:.4g}", f"{r['tsai'][0]:.3g} / {r['tsai'][1]:.4g}"]
         tot.append(line)
     th = ["stations", "4-DOF rot (deg)", "6-DOF rot (deg)", "6-DOF z given rot (deg)", "ratio rot"]
     if bound:
@@ -174,7 +215,10 @@ def _tables(rows, bound: bool):
     th += ["4-DOF trans perp (mm)", "6-DOF trans perp (mm)", "ratio trans"]
     if bound:
         th += ["CRB ratio trans", "4-DOF eff. trans", "6-DOF eff. trans"]
-    th += ["coverage rot", "coverage trans", "refused", "OpenCV Park on SCARA", "OpenCV Tsai on SCARA"]
+    th += ["4-DOF coverage rot / trans", "6-DOF coverage rot / trans"]
+    if not bound:
+        th += ["4-DOF vs true X: rot (deg) / trans perp (mm)", "6-DOF vs true X"]
+    th += ["refused", "OpenCV Park on SCARA", "OpenCV Tsai on SCARA"]
     return table(head, comp), table(th, tot)
 
 
@@ -209,9 +253,10 @@ predicts (each data set's bound at its noise-free stations, pooled): for the 4-D
 `plan.information.reduced_bound` (the true robot poses a 4-axis robot's: a common axis, a turn and
 a position per station as nuisance parameters), for the 6-DOF ones the inverse Fisher information
 of the stations (X's z held for "z given").  **eff.** = median error / CRB median (1: all the
-information extracted).  Coverage: fraction of data sets whose true X lies within the 4-DOF
-result's 95 % bounds (target 0.95).  OpenCV's methods get the SCARA data as they are (no 4-DOF
-mode): rotation deg / translation mm (whole translation).
+information extracted).  Coverage: fraction of data sets whose X (true, or the reference in (B))
+lies within the result's 95 % bounds (target 0.95), for the 4-DOF and the 6-DOF calibration.
+OpenCV's methods get the SCARA data as they are (no 4-DOF mode): rotation deg / translation mm
+(whole translation).
 
 ### (A) Gaussian pose noise (robot 0.02 deg / 0.2 mm, camera 0.05 deg, 0.3 mm lateral, 0.9 mm depth)
 
@@ -229,8 +274,11 @@ SCARA: `simulate.scara_stations` (an RRPR arm, `simulate.Arm.scara`, joint offse
 lengths 0.7 mm, twists 0.03 deg; it reports the nominal forward kinematics, exactly 4-axis poses,
 while its true poses tilt by the twist errors); 6-DOF: a UR10e with the same error model reaching
 the tilted stations (`simulate.arm_planar_stations`); camera noise as in (A), no further robot noise.
-X is judged against the true X (the constant part of the kinematic error that X absorbs counts as
-error).  No CRB: the kinematic error is not the noise model's.
+{a.trials} simulated arms of each kind; each records {REFERENCE_STATIONS} reference stations and one
+data set per station count.  X is judged against the *reference X*, the same calibration on the
+arm's reference stations (as in the rig benchmark: the part of the kinematic error that is constant
+in the gripper frame moves X for every calibration of that arm alike; the last columns give the
+errors against the true X, which include it).  No CRB: the kinematic error is not the noise model's.
 
 {b1}
 

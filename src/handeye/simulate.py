@@ -680,17 +680,20 @@ def arm_planar_stations(
     length_mm: float = 0.7,
     twist_deg: float = 0.03,
     arm_true: Arm | None = None,
+    X: np.ndarray | None = None,
+    Z: np.ndarray | None = None,
 ) -> ArmStations:
     """``n`` eye-in-hand stations of :func:`planar_stations` with the tool tilted by up to
     ``tilt_deg`` (a 6-axis robot's version of a SCARA's stations), recorded by a 6-axis arm
     (default a UR10e) with kinematic error, as :func:`arm_stations` records its views: inverse
     kinematics on the true arm, the nominal forward kinematics reported.  Poses the arm cannot
-    reach are redrawn."""
+    reach are redrawn.  ``X``, ``Z`` (drawn when not given) let several calls share them."""
     arm = Arm.ur10e() if arm is None else arm
     if arm_true is None:
         arm_true = arm.perturbed(rng, joint_offset_deg=joint_offset_deg, length_mm=length_mm, twist_deg=twist_deg)
-    first = planar_stations(rng, 1, tilt_deg=tilt_deg)
-    X, Z = first.X, first.Z
+    if X is None or Z is None:
+        first = planar_stations(rng, 1, tilt_deg=tilt_deg, X=X, Z=Z)
+        X, Z = first.X, first.Z
     G_parts, q_parts, have = [], [], 0
     for _ in range(50):
         st = planar_stations(rng, 2 * (n - have) + 4, tilt_deg=tilt_deg, X=X, Z=Z)
