@@ -76,10 +76,11 @@ def trial(rng, n, arm=True) -> dict:
     m1, m2, m3 = (V.model_of(c) for c in (cal, cal2, cal3))
     kw = dict(draws=DRAWS, seed=int(rng.integers(1 << 30)))
     v = V.validate(cal, new.base_T_gripper, new.cam_T_target, model=m1, **kw)
-    return {"new_pass": v.consistent,
-            "moved_caught": not V.validate(cal, mov.base_T_gripper, mov.cam_T_target, model=m1, **kw).consistent,
-            "moved_caught_z": not V.validate(cal, mov.base_T_gripper, mov.cam_T_target, target_moved=True, model=m1,
-                                             **kw).consistent,
+    w = V.validate(cal, mov.base_T_gripper, mov.cam_T_target, model=m1, **kw)
+    wz = V.validate(cal, mov.base_T_gripper, mov.cam_T_target, target_moved=True, model=m1, **kw)
+    return {"new_pass": v.consistent, "new_pass_q": v.p_all >= 0.05,
+            "moved_caught": not w.consistent, "moved_caught_q": w.p_all < 0.05,
+            "moved_caught_z": not wz.consistent, "moved_caught_z_q": wz.p_all < 0.05,
             "loo_pass": bool(cal.cross_validation["consistent"]),
             "compare_pass": not V.compare(cal, cal2, models=(m1, m2), **kw).moved,
             "compare_caught": V.compare(cal, cal3, models=(m1, m3), **kw).moved,
@@ -156,7 +157,8 @@ no-op (the time before it existed):
             ok = [r for r in rows if "error" not in r]
             res[(arm, n)] = (ok, len(rows) - len(ok))
             print(f"arm={arm} n={n}: " + ", ".join(f"{k} {rates(ok, k)[0]:.3f}" for k in
-                  ("new_pass", "moved_caught", "moved_caught_z", "loo_pass", "compare_pass", "compare_caught")),
+                  ("new_pass", "new_pass_q", "moved_caught", "moved_caught_q", "moved_caught_z", "loo_pass",
+                   "compare_pass", "compare_caught")),
                   f"({time.time() - t0:.0f} s)", flush=True)
     tt = time.time() - t0
     tim = timing(3 if args.quick else 15)
@@ -165,15 +167,16 @@ no-op (the time before it existed):
     def row(arm, n):
         ok, bad = res[(arm, n)]
         cells = [n, len(ok)]
-        for k in ("new_pass", "loo_pass", "compare_pass", "moved_caught", "moved_caught_z", "compare_caught"):
+        for k in ("new_pass", "new_pass_q", "loo_pass", "compare_pass", "moved_caught", "moved_caught_q",
+                  "moved_caught_z", "moved_caught_z_q", "compare_caught"):
             p, se = rates(ok, k)
             cells.append(f"{p:.3f} (+-{se:.3f})")
         cells.append(f"{np.median([r['nu'] for r in ok]):.0f} / {np.median([r['lam'] for r in ok]):.3f}")
         return cells
 
-    head = ["stations", "data sets", "validate: consistent passes", "leave-one-out passes", "compare: same camera passes",
-            f"validate: moved {MOVE_MM:g} mm / {MOVE_DEG:g} deg caught", "... with target_moved (Z re-fit)",
-            "compare: moved caught", "median nu / lambda"]
+    head = ["stations", "data sets", "validate: consistent passes", "... by Q alone", "leave-one-out passes",
+            "compare: same camera passes", f"validate: moved {MOVE_MM:g} mm / {MOVE_DEG:g} deg caught", "... by Q alone",
+            "... with target_moved (Z re-fit)", "... by Q alone", "compare: moved caught", "median nu / lambda"]
     exact_md = "" if not exact else f"""
 ### Model-exact noise (no kinematic error; isotropic robot noise 0.03 deg / 0.5 mm + the same PnP noise)
 
@@ -185,7 +188,10 @@ no-op (the time before it existed):
 Scenario: see the script's docstring (an arm with kinematic error plus PnP-like noise; the
 verdicts at level 0.05, so a calibrated "passes" is 0.95).  Each validation uses {NEW} new
 stations; "moved" moves the camera on its mount by {MOVE_MM:g} mm and {MOVE_DEG:g} deg in random
-directions; +- is the binomial standard error.  `validate` and `compare` refer their statistics
+directions; +- is the binomial standard error.  `validate`'s verdict combines two statistics
+(docs/validation.md): Q, the summed Mahalanobis distance of the new stations, and T, the part of
+Q that a change of the calibration explains; the "by Q alone" columns give the verdict of Q
+alone (the verdict before T was added), on the same data.  `validate` and `compare` refer their statistics
 to distributions simulated under the calibrations' models with the noise re-estimated in every
 draw ({DRAWS} draws per check here; `handeye.validation`, docs/validation.md); the last column
 gives the analytic approximation's median noise degrees of freedom and shape factor

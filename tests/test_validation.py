@@ -261,3 +261,68 @@ def test_hostile_inputs(rng):
         V.model_of(given)
     with pytest.raises(HandEyeError):
         V.validate(cal, new.base_T_gripper[:1], new.cam_T_target[:1], target_moved=True)
+
+
+def test_change_statistic_laws():
+    """The part of the new-station statistic that a change of the calibration explains (T):
+    with the true noise given, its p-values are uniform on consistent data (KS at 1e-4 over 150
+    data sets), it catches a camera moved by 2 mm / 0.2 deg far more often than the summed
+    statistic Q alone (a move of 0.75 mm / 0.075 deg, whose non-centrality lies on 12 instead of
+    36 dof: measured 0.55-0.70 against 0.33-0.45 at four seed offsets), the verdict that
+    combines both keeps its level, and the suggested change of X covers the true move at 95 %
+    (Mahalanobis under X_change_cov; 150 data sets, SE 0.018: outside 0.87-0.995 has p < 1e-4)."""
+    from scipy.stats import chi2
+
+    rng = seeded(153)
+    p_ch, p_comb, caught_q, caught_t, caught, inside = [], [], [], [], [], []
+    for _ in range(150):
+        st = _data(rng, 8)
+        rf, m = _given_fit(st)
+        new = _data(rng, 6, X=st.X, Z=st.Z)
+        v = V.validate(None, new.base_T_gripper, new.cam_T_target, model=m)
+        assert v.dof == 36 and v.dof_change == 12
+        p_ch.append(v.p_change)
+        p_comb.append(v.p_value)
+        assert min(v.p_all, v.p_change) <= v.p_value <= min(1.0, 2 * min(v.p_all, v.p_change)) + 1e-12
+        a, d = rng.normal(size=3), rng.normal(size=3)
+        dtheta, dt = np.radians(0.075) * a / np.linalg.norm(a), 0.00075 * d / np.linalg.norm(d)
+        Xm = se3.make(se3.exp_so3(dtheta) @ st.X[:3, :3], st.X[:3, 3] + dt)
+        mv = _data(rng, 6, X=Xm, Z=st.Z)
+        w = V.validate(None, mv.base_T_gripper, mv.cam_T_target, model=m)
+        caught_q.append(w.p_all < 0.05)
+        caught_t.append(w.p_change < 0.05)
+        caught.append(not w.consistent)
+        e = w.X_change - np.concatenate([dtheta, dt])
+        inside.append(e @ np.linalg.solve(w.X_change_cov, e) < chi2.ppf(0.95, 6))
+    assert kstest(p_ch, "uniform").pvalue > 1e-4
+    assert kstest(p_comb, "uniform").pvalue > 1e-4
+    assert np.mean(caught_t) > np.mean(caught_q) + 0.1
+    assert np.mean(caught) >= np.mean(caught_q)
+    assert 0.87 < np.mean(inside) < 0.995
+
+
+def test_change_reported(rng):
+    """A large camera move: the verdict says so, and the file and summary give the suggested
+    change of X next to what an unchanged X stays below."""
+    st = _data(rng, 10)
+    rf, m = _given_fit(st)
+    from scipy.stats import chi2
+
+    st = _data(rng, 10)
+    rf, m = _given_fit(st)
+    dtheta, dt = np.radians(0.5) * np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0), np.array([0.012, 0.0, 0.0])
+    Xm = se3.make(se3.exp_so3(dtheta) @ st.X[:3, :3], st.X[:3, 3] + dt)
+    mv = _data(rng, 8, X=Xm, Z=st.Z)
+    v = V.validate(None, mv.base_T_gripper, mv.cam_T_target, model=m)
+    d = v.to_dict()
+    assert not v.consistent and v.p_value < 1e-6
+    e = v.X_change - np.concatenate([dtheta, dt])
+    assert e @ np.linalg.solve(v.X_change_cov, e) < chi2.isf(1e-5, 6)
+    c = d["X_change"]
+    assert c["rotation_deg"] > 3 * c["bound_95_rotation_deg"] and c["translation_mm"] > 3 * c["bound_95_translation_mm"]
+    assert set(d["test"]["parts"]) == {"all", "calibration_change"}
+    assert "suggest X changed by" in v.summary()
+    # one new station: T is all of Q (6 dof), and the change of X is not determined
+    one = V.validate(None, mv.base_T_gripper[:1], mv.cam_T_target[:1], model=m)
+    assert one.dof_change == 6 and one.statistic_change == pytest.approx(one.statistic, rel=1e-6)
+    assert one.p_value == pytest.approx(one.p_all, rel=1e-9)

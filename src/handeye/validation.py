@@ -18,9 +18,14 @@ New stations (:func:`validate`)
     (X, Z, s), shared by all new stations, and ``e_j ~ N(0, S_j)`` the station's pose noise, so
     the stacked residual has covariance ``V = blockdiag(S_j) + J Sigma J^T`` and
     ``Q = r^T V^-1 r`` is chi-square with ``6 M`` degrees of freedom (computed through the
-    Woodbury identity, never forming V).  When the noise was estimated, ``Q`` is computed with
+    Woodbury identity, never forming V).  With it the verdict uses ``T``, the part of ``Q`` a
+    change of the calibrated parameters explains (:func:`_prediction_statistic`, on
+    ``rank(J^T V^-1 J)`` dof): a moved camera puts its whole non-centrality into ``T``.  The
+    verdict's p-value is that of ``min(p_Q, p_T)`` (the min-P combination, Westfall & Young 1993),
+    and the GLS estimate of that change of X is reported (``X_change``).  When the noise was
+    estimated, ``Q`` and ``T`` are computed with
     the estimated components (each floored at COMPONENT_FLOOR of the largest of its unit,
-    :func:`_floored`) and its p-value is read off its distribution *simulated* under the
+    :func:`_floored`) and their p-values are read off their joint distribution *simulated* under the
     calibration's linearized model (:func:`_simulated_calibrations`, :func:`_simulated_p_new`):
     simulated calibration noise, the variance components re-estimated by REML in every draw as
     the refinement estimates them, the parameters re-fitted with those weights, simulated new
@@ -454,6 +459,16 @@ class Validation:
     target_moved: bool = False
     Z_new: np.ndarray | None = None
     noise_scale: float = 1.0          # lam of Q / dof ~ lam F(dof, dof_noise)
+    # new stations: the verdict combines Q (``statistic``, every direction, its p-value
+    # ``p_all``) and T, the part of Q a change of the calibration explains (``statistic_change``
+    # on ``dof_change``, ``p_change``); ``X_change`` the change of X ``[dtheta, dt]`` the new
+    # stations suggest (R_new = Exp(dtheta) R_X) with its covariance under an unchanged X
+    p_all: float | None = None
+    statistic_change: float | None = None
+    dof_change: int | None = None
+    p_change: float | None = None
+    X_change: np.ndarray | None = None
+    X_change_cov: np.ndarray | None = None
 
     @property
     def verdict(self) -> str:
@@ -489,12 +504,48 @@ class Validation:
             "verdict": self.verdict,
             "notes": list(self.notes),
         }
+        if self.statistic_change is not None:
+            out["test"]["parts"] = {
+                "all": {"what": "summed Mahalanobis distance of the prediction errors (every direction)",
+                        "statistic": float(self.statistic), "dof": float(self.dof), "p_value": float(self.p_all)},
+                "calibration_change": {"what": "the part of it that a change of the calibration explains (a moved "
+                                               "camera or target)", "statistic": float(self.statistic_change),
+                                       "dof": int(self.dof_change), "p_value": float(self.p_change)}}
+        if self.X_change is not None:
+            out["X_change"] = self._change_dict()
         if self.target_moved:
             out["target_moved"] = True
             if self.Z_new is not None:
                 from .result import describe_pose
 
                 out["Z_new"] = describe_pose(self.Z_new)
+        return out
+
+    def _change(self):
+        """Angle (deg) and length (mm) of the suggested change of X and their 95 % bounds under an
+        unchanged X, or None when the new stations do not determine it (rank below 6)."""
+        from .result import norm_bound
+
+        C = self.X_change_cov
+        if self.X_change is None or C is None or not np.all(np.isfinite(C)) or np.any(np.diag(C) <= 0):
+            return None
+        d = self.X_change
+        return (float(np.degrees(np.linalg.norm(d[:3]))), 1000.0 * float(np.linalg.norm(d[3:])),
+                float(np.degrees(norm_bound(C[None, :3, :3], 0.95, None)[0])),
+                1000.0 * float(norm_bound(C[None, 3:, 3:], 0.95, None)[0]))
+
+    def _change_dict(self) -> dict:
+        c = self._change()
+        out = {"definition": "the change of X that best explains the new stations' prediction errors (generalized "
+                             "least squares, the calibration's own uncertainty included): [dtheta (rad), dt (m)] in X's "
+                             "parent frame, R_new = Exp(dtheta) R_X, t_new = t_X + dt; bounds: what an unchanged X "
+                             "stays below in 95 % of recordings",
+               "vector": [float(v) for v in self.X_change]}
+        if c is not None:
+            out.update(rotation_deg=c[0], translation_mm=c[1], bound_95_rotation_deg=c[2],
+                       bound_95_translation_mm=c[3])
+        else:
+            out["note"] = "the new stations do not determine every direction of X"
         return out
 
     def lines(self) -> list:
@@ -508,7 +559,16 @@ class Validation:
                f"predicted 95 % bounds median {np.median(self.bound_rotation_deg):.4f} deg / "
                f"{np.median(self.bound_translation_mm):.3f} mm"]
         nu = "" if self.dof_noise is None or not np.isfinite(self.dof_noise) else f", noise estimated on {self.dof_noise:.1f} dof"
-        out.append(f"  verdict: {self.verdict}; {self.test}: statistic {self.statistic:.4g} on {self.dof:g} dof{nu}")
+        if self.statistic_change is None:
+            out.append(f"  verdict: {self.verdict}; {self.test}: statistic {self.statistic:.4g} on {self.dof:g} dof{nu}")
+        else:
+            out.append(f"  verdict: {self.verdict}; {self.test}: Q = {self.statistic:.4g} on {self.dof:g} dof "
+                       f"(p = {self.p_all:.3g}), T = {self.statistic_change:.4g} on {self.dof_change} dof "
+                       f"(p = {self.p_change:.3g}){nu}")
+        c = self._change()
+        if c is not None:
+            out.append(f"  the new stations suggest X changed by {c[0]:.4f} deg / {c[1]:.3f} mm (an unchanged X stays "
+                       f"below {c[2]:.4f} deg / {c[3]:.3f} mm in 95 % of recordings)")
         worst = np.argsort(self.p_station)[:3]
         beyond = [k for k in worst if self.p_station[k] < self.level]
         if beyond:
@@ -600,24 +660,25 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
         keep[6:12] = False
     Jk = J[:, :, keep]
     Sig = m.cov[np.ix_(keep, keep)]
+    Lz = J[:, :, 6:12] if target_moved else None
     Hn, K = _woodbury_parts(Sinv, Jk, Sig)
-    Vinv_r = _vinv_apply(Sinv, Jk, K, r[:, :, None])[:, :, 0]
-    Q = float(np.sum(r * Vinv_r))
-    dofQ = 6 * M
+    Q, T, A_pinv, g, rank = (v[0] for v in _prediction_statistic(r[None], Sinv[None], Jk, Sig[None], Lz))
+    Q, T = float(Q), float(T)
+    dofQ = 6 * M - (6 if target_moved else 0)
+    dofT = int(min(rank, dofQ))
+    # the change of the calibrated parameters the new stations suggest (r + J delta minimal)
+    delta = -A_pinv @ g
     notes = []
     Z_new = None
     if target_moved:
         # the target pose re-fitted from the new stations (generalized least squares in the
         # linearized model r + L delta, L = dr/dZ): Q is then minimized over Z
-        Lz = J[:, :, 6:12]
         U = _vinv_apply(Sinv, Jk, K, Lz)                               # V^-1 L  (M, 6, 6)
         Lam_inv = np.linalg.inv(np.einsum("map,maq->pq", Lz, U))
         b = np.einsum("map,ma->p", U, r)                               # L^T V^-1 r
-        Q -= float(b @ Lam_inv @ b)
-        dofQ -= 6
-        delta = -Lam_inv @ b
-        r = r + (Lz @ delta)
-        Z_new = _retract(m.Z, delta)
+        dz = -Lam_inv @ b
+        r = r + (Lz @ dz)
+        Z_new = _retract(m.Z, dz)
         notes.append("the target was moved: its pose was re-estimated from the new stations and X alone is tested")
     # per-station predicted covariance and Mahalanobis distance
     Vj = S + Jk @ Sig @ np.swapaxes(Jk, -1, -2)
@@ -630,28 +691,32 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
         d2 = np.einsum("ma,mab,mb->m", r, _inv_spd(Vj, "new station"), r)
     calvar = np.trace((Jk @ Sig @ np.swapaxes(Jk, -1, -2))[:, 3:, 3:], axis1=1, axis2=2)
     share = calvar / np.maximum(np.trace(Vj[:, 3:, 3:], axis1=1, axis2=2), 1e-300)
+    two = (f"two statistics of the {M} new stations (joint: the calibration's error is shared by all of them): "
+           f"Q, their summed Mahalanobis distance on {dofQ} dof, and T, the part of Q that a change of the "
+           f"calibration explains (a moved camera, a bumped target) on {dofT} dof; the verdict's p-value is that "
+           "of the smaller of their two p-values")
     nu, lam = None, 1.0
     if m.kind is not None:
         nu, lam = _dof_noise(m, S, J, Mk, keep, target_moved)
         p_st = fdist.sf(d2 / (6.0 * lam), 6, nu)
         if m.J_fit is not None and m.theta_sim is not None and draws > 0:
-            Q, p, used = _simulated_p_new(m, J, Mk, r_new, keep, target_moved, draws, seed)
-            test = (f"summed Mahalanobis distance of the {M} new stations (joint: the calibration's error is shared "
-                    f"by all of them) against its distribution simulated under the calibration's model with the "
-                    f"noise re-estimated in every draw ({used} draws; its F approximation: Q / {dofQ} ~ "
+            Q, T, pQ, pT, p, used = _simulated_p_new(m, J, Mk, r_new, keep, target_moved, draws, seed)
+            test = (f"{two}, against their joint distribution simulated under the calibration's model with the "
+                    f"noise re-estimated in every draw ({used} draws; Q's F approximation: Q / {dofQ} ~ "
                     f"{lam:.3f} F({dofQ}, {nu:.0f}))")
         else:
-            p = float(fdist.sf(Q / (dofQ * lam), dofQ, nu))
-            test = (f"F test of the summed Mahalanobis distance of the {M} new stations (joint: the calibration's "
-                    f"error is shared by all of them), Q / {dofQ} ~ {lam:.3f} F({dofQ}, nu) (the factor: the "
+            pQ = float(fdist.sf(Q / (dofQ * lam), dofQ, nu))
+            pT = float(fdist.sf(T / (dofT * lam), dofT, nu)) if dofT > 0 else 1.0
+            p = min(1.0, 2.0 * min(pQ, pT))
+            test = (f"{two} (Bonferroni), each by an F test, Q / {dofQ} ~ {lam:.3f} F({dofQ}, nu) (the factor: the "
                     "uncertainty of the estimated noise model's shape)")
         if nu < 15:
             notes.append(f"the noise was estimated from {m.n_fit} stations (about {nu:.0f} effective degrees of "
                          "freedom): the F quantiles are wide, so only large inconsistencies are detected")
     else:
-        p = float(chi2.sf(Q, dofQ))
+        pQ, pT, p = _min_p_known(Q, T, dofQ, dofT)
         p_st = chi2.sf(d2, 6)
-        test = f"chi-square test of the summed Mahalanobis distance of the {M} new stations (noise given), Q ~ chi2({dofQ})"
+        test = f"{two}; noise given: Q ~ chi2({dofQ}), T ~ chi2({dofT}), independent of Q - T"
     br, bt = _bounds(Vj * (lam if nu is not None else 1.0), 0.95, nu)
     if m.source and "estimated from the calibration's stations" in m.source:
         notes.append("the calibration holds no pose-level noise model (image calibration): "
@@ -661,7 +726,9 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
                       bound_rotation_deg=br, bound_translation_mm=bt, mahalanobis2=d2, p_station=p_st,
                       calibration_share=share, statistic=Q, dof=dofQ, dof_noise=nu, p_value=p, test=test,
                       consistent=bool(p >= level), level=level, stations=list(range(1, M + 1)), notes=notes,
-                      target_moved=target_moved, Z_new=Z_new, noise_scale=lam)
+                      target_moved=target_moved, Z_new=Z_new, noise_scale=lam,
+                      p_all=pQ, statistic_change=T, dof_change=dofT, p_change=pT, X_change=delta[:6],
+                      X_change_cov=A_pinv[:6, :6])
 
 
 def _retract(T, d):
@@ -880,15 +947,19 @@ def _information_inv(m: Model, theta: np.ndarray) -> np.ndarray:
 
 
 def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, seed: int):
-    """The new-station statistic and its p-value against the simulated null distribution.
+    """The two new-station statistics and their p-values against the simulated null distribution.
 
-    The statistic is ``Q = r^T V(theta_hat)^-1 r`` with ``V = blockdiag(S_j) + J H^-1 J^T`` at
-    the calibration's estimated components (the plain inverse information: the simulation
-    accounts for what Kenward-Roger's adjustment approximates).  Each draw simulates a
+    The statistics (:func:`_prediction_statistic`) are evaluated with ``V = blockdiag(S_j) + J
+    H^-1 J^T`` at the calibration's estimated components (the plain inverse information: the
+    simulation accounts for what Kenward-Roger's adjustment approximates).  Each draw simulates a
     calibration (:func:`_simulated_calibrations`: its parameter error ``d*`` and re-estimated
     components ``theta*``) and new stations ``r* = J d* + e*``, ``e* ~ N(0, S(theta_sim))``,
-    and evaluates the same statistic with ``theta*``: the p-value is
-    ``(1 + #{Q* >= Q}) / (1 + draws)`` (Davison & Hinkley 1997, eq. (4.11)).
+    and evaluates the same statistics with ``theta*``: each p-value is ``(1 + #{Q* >= Q}) / (1 +
+    draws)`` (Davison & Hinkley 1997, eq. (4.11)), and the verdict's p-value is that of
+    ``min(p_Q, p_T)`` against the same draws' minima (Westfall & Young 1993, ch. 2: the
+    combination keeps its level whatever the dependence between the two).
+
+    Returns ``(Q, T, p_Q, p_T, p, draws)``.
     """
     rng = np.random.default_rng([int(seed), 1])
     Jk = J[:, :, keep]
@@ -896,26 +967,43 @@ def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, s
     ur = _unit_rot(m.kind)
     tf = _floored(m.theta, ur)[None]
     Sinv = np.linalg.inv(np.einsum("bk,kmij->bmij", tf, Mk))
-    Q = float(_prediction_statistic(r[None], Sinv, Jk, _information_inv(m, tf)[:, keep][:, :, keep], Lz)[0])
+    Q, T, _, _, _ = _prediction_statistic(r[None], Sinv, Jk, _information_inv(m, tf)[:, keep][:, :, keep], Lz)
+    Q, T = float(Q[0]), float(T[0])
     th, d, _ = _simulated_calibrations(m, draws, seed)
     th = _floored(th, ur)
     Hi = _information_inv(m, th)
     L = np.linalg.cholesky(np.tensordot(m.theta_sim, Mk, 1))
     M = len(J)
-    Qs = np.empty(draws)
+    Qs, Ts = np.empty(draws), np.empty(draws)
     step = max(1, NULL_BLOCK // M)
     for a in range(0, draws, step):
         b = min(draws, a + step)
         rs = np.einsum("map,bp->bma", J, d[a:b]) + np.einsum("mij,bmj->bmi", L, rng.standard_normal((b - a, M, 6)))
         Ss = np.einsum("bk,kmij->bmij", th[a:b], Mk)
-        Qs[a:b] = _prediction_statistic(rs, np.linalg.inv(Ss), Jk, Hi[a:b][:, keep][:, :, keep], Lz)
-    return Q, float((1 + np.sum(Qs >= Q)) / (1 + draws)), draws
+        Qs[a:b], Ts[a:b], _, _, _ = _prediction_statistic(rs, np.linalg.inv(Ss), Jk, Hi[a:b][:, keep][:, :, keep], Lz)
+    pQ, pT = float(_rank_p(np.array([Q]), Qs)[0]), float(_rank_p(np.array([T]), Ts)[0])
+    n = float(draws)                                   # each draw against the other draws
+    mins = np.minimum((n - np.searchsorted(np.sort(Qs), Qs, side="left")) / n,
+                      (n - np.searchsorted(np.sort(Ts), Ts, side="left")) / n)
+    p = float((1 + np.sum(mins <= min(pQ, pT))) / (1 + draws))
+    return Q, T, pQ, pT, p, draws
 
 
 def _prediction_statistic(r, Sinv, J, Sig, Lz=None):
-    """``Q = r^T V^-1 r`` with ``V = blockdiag(S_j) + J Sig J^T`` for a batch: ``r (B, M, 6)``,
-    ``Sinv (B, M, 6, 6)``, ``J (M, 6, q)``, ``Sig (B, q, q)`` (Woodbury, V never formed); with
-    ``Lz (M, 6, 6)`` minimized over a re-estimated target pose (the target moved)."""
+    """The two statistics of new stations, for a batch: ``r (B, M, 6)``, ``Sinv (B, M, 6, 6)``,
+    ``J (M, 6, q)``, ``Sig (B, q, q)`` (Woodbury, V never formed); with ``Lz (M, 6, 6)`` both are
+    minimized over a re-estimated target pose (the target moved).
+
+    Returns ``(Q, T, A_pinv, g)``: ``Q = r^T V^-1 r`` with ``V = blockdiag(S_j) + J Sig J^T``
+    (every direction of the residual), and ``T = g^T A^+ g`` with ``g = J^T V^-1 r`` and
+    ``A = J^T V^-1 J`` (with Lz: ``V^-1`` replaced by ``P = V^-1 - V^-1 L (L^T V^-1 L)^-1 L^T
+    V^-1``), the part of ``Q`` that a change of the calibrated parameters explains: the
+    generalized least-squares test of ``r = J delta + e`` (``e ~ N(0, V)``) for ``delta = 0``,
+    chi-square on ``rank(A)`` degrees of freedom and independent of ``Q - T`` under the model
+    (Rao 1973, 4a.3).  A camera moved on its mount shifts the residuals along ``J``, so its whole
+    non-centrality lies in ``T``'s few degrees of freedom instead of being spread over ``Q``'s
+    ``6 M``.  ``A^+`` is taken on the diagonally scaled ``A`` (radians and metres mixed).
+    """
     SJ = Sinv @ J[None]                                                    # (B, M, 6, q)
     Hn = np.einsum("maq,bmar->bqr", J, SJ)
     K = np.linalg.inv(np.linalg.inv(Sig) + Hn)
@@ -927,12 +1015,47 @@ def _prediction_statistic(r, Sinv, J, Sig, Lz=None):
 
     Vr = vinv(r[..., None])[..., 0]
     Q = np.einsum("bma,bma->b", r, Vr)
+    A = Hn - Hn @ K @ Hn                                                   # J^T V^-1 J
+    g = np.einsum("maq,bma->bq", J, Vr)                                    # J^T V^-1 r
     if Lz is not None:
         U = vinv(np.broadcast_to(Lz, (len(r),) + Lz.shape))
         Lam = np.einsum("map,bmaq->bpq", Lz, U)
         bz = np.einsum("bmap,bma->bp", U, r)
         Q = Q - np.einsum("bp,bp->b", bz, np.linalg.solve(Lam, bz[..., None])[..., 0])
-    return Q
+        Bz = np.einsum("maq,bmap->bqp", J, U)                              # J^T V^-1 L
+        A = A - Bz @ np.linalg.solve(Lam, np.swapaxes(Bz, 1, 2))
+        g = g - (Bz @ np.linalg.solve(Lam, bz[..., None]))[..., 0]
+    A = 0.5 * (A + np.swapaxes(A, 1, 2))
+    dg = np.sqrt(np.clip(np.diagonal(A, axis1=1, axis2=2), 1e-300, None))
+    A_pinv = np.linalg.pinv(A / (dg[:, :, None] * dg[:, None, :]), rcond=1e-10, hermitian=True)
+    A_pinv = A_pinv / (dg[:, :, None] * dg[:, None, :])
+    T = np.einsum("bp,bpq,bq->b", g, A_pinv, g)
+    ev = np.linalg.eigvalsh(A / (dg[:, :, None] * dg[:, None, :]))
+    rank = np.sum(ev > 1e-10 * ev[:, -1:], axis=1)
+    return Q, np.clip(T, 0.0, Q), A_pinv, g, rank
+
+
+def _rank_p(stat: np.ndarray, draws: np.ndarray) -> np.ndarray:
+    """P-values ``(1 + #{draws >= stat}) / (1 + n)`` of statistics against simulated draws."""
+    srt = np.sort(draws)
+    return (1.0 + len(srt) - np.searchsorted(srt, stat, side="left")) / (1.0 + len(srt))
+
+
+def _min_p_known(Q: float, T: float, dofQ: int, dofT: int) -> tuple[float, float, float]:
+    """P-values of ``Q ~ chi2(dofQ)``, ``T ~ chi2(dofT)`` and of their minimum, exactly: ``T``
+    and ``R = Q - T ~ chi2(dofQ - dofT)`` are independent, so ``P(min(p_Q, p_T) > m) =
+    P(T < a, T + R < b) = int_0^min(a, b) f_T(t) F_R(b - t) dt`` with ``a``, ``b`` the upper
+    ``m`` quantiles (the min-P combination, Westfall & Young 1993, ch. 2)."""
+    from scipy.integrate import quad
+    from scipy.stats import chi2
+
+    pQ, pT = float(chi2.sf(Q, dofQ)), float(chi2.sf(T, dofT))
+    m = min(pQ, pT)
+    if dofQ <= dofT or m <= 0.0:
+        return pQ, pT, m
+    a, b = float(chi2.isf(m, dofT)), float(chi2.isf(m, dofQ))
+    inside, _ = quad(lambda t: chi2.pdf(t, dofT) * chi2.cdf(b - t, dofQ - dofT), 0.0, min(a, b), limit=200)
+    return pQ, pT, float(np.clip(1.0 - inside, m, min(1.0, 2.0 * m)))
 
 
 # ------------------------------------------------------------------------------ leave-one-out
