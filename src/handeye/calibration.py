@@ -466,6 +466,28 @@ def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
     return s, float(np.sqrt((len(loo) - 1) / len(loo) * np.sum((loo - loo.mean()) ** 2)))
 
 
+def scale_verdict(s: float, sd: float | None, dof, *, noise_estimated: bool, motions=None, R_X=None,
+                  n: int | None = None) -> dict:
+    """The scale check of a maximum-likelihood fit with the scale free (:func:`diagnostics.scale_check`):
+    the scale ``s`` (the factor of the sensor translations), its std ``sd`` and effective dof.
+
+    With an estimated noise model and fewer than :data:`SCALE_JACKKNIFE_BELOW` stations the
+    estimated noise model understates the scale's std (its z-scores had std 1.8 at 5-6
+    stations); the model-free jackknife over stations (:func:`_closed_form_scale` on ``motions``,
+    the stations' motions, with X's rotation ``R_X``) does not, so the std is the larger of the
+    two and the check only fires when both say the scale is off.  Used by :func:`calibrate` and,
+    per camera and target, by :func:`handeye.calibrate_rig`.
+    """
+    from . import refinement as _refine
+
+    how = "maximum likelihood with X and Z"
+    if noise_estimated and motions is not None and n < SCALE_JACKKNIFE_BELOW:
+        _, sd_jk = _closed_form_scale(motions, R_X, n, _refine)
+        if sd_jk is not None and (sd is None or sd_jk > sd):
+            sd, dof, how = sd_jk, n - 1, how + " (std: jackknife over stations)"
+    return diagnostics.scale_check(s, sd, how=how, dof=dof)
+
+
 def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale, _refine) -> None:
     """The checks that make a result implausible (``diag.implausible``): the scale check, the
     residuals' chi-square against a given noise model, implausible magnitudes.  Warnings are
@@ -497,28 +519,22 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
             rs = _refine.refine(G, C, fit["X"], fit["Z"], setup=setup,
                                 noise=noise, loss=loss, estimate_scale=True, scale0=1.0, fixed=fixed,
                                 theta0=(rf.kind, rf.theta) if rf.noise_estimated else None)
-            s, sd, how = rs.scale, rs.scale_std, "maximum likelihood with X and Z"
             # the scale's own effective dof (Satterthwaite): with few stations its std rests on
             # far fewer residuals than the total dof, and the total made 4-6 % of clean 4-6-station
             # data sets fail a 0.1 % test
             dof = rs.noise.get("dof_effective", {}).get("scale", rs.noise.get("dof")) if rs.noise_estimated else None
-            if rs.noise_estimated and len(G) < SCALE_JACKKNIFE_BELOW and fit.get("motions") is not None \
-                    and not fit.get("fixed"):
-                # with few stations the estimated noise model understates the scale's std (its
-                # z-scores had std 1.8 at 5-6 stations); the model-free jackknife over stations
-                # does not, so the check only fires when both say the scale is off
-                _, sd_jk = _closed_form_scale(fit["motions"], fit["X"][:3, :3], len(G), _refine)
-                if sd_jk is not None and sd_jk > sd:
-                    sd, dof, how = sd_jk, len(G) - 1, how + " (std: jackknife over stations)"
+            diag.scale_check = scale_verdict(rs.scale, rs.scale_std, dof, noise_estimated=rs.noise_estimated,
+                                             motions=None if fit.get("fixed") else fit.get("motions"),
+                                             R_X=fit["X"][:3, :3], n=len(G))
         elif fit.get("fixed"):
             raise HandEyeError("the 4-DOF closed form assumes metric sensor translations (refine to check the scale)")
         else:
             s, sd = _closed_form_scale(fit["motions"], fit["X"][:3, :3], len(G), _refine)
-            how, dof = "least squares on the motions, jackknife over stations", len(G) - 1
+            diag.scale_check = diagnostics.scale_check(s, sd, how="least squares on the motions, jackknife over "
+                                                       "stations", dof=len(G) - 1)
     except HandEyeError as e:
         diag.scale_check = {"scale": None, "consistent": True, "method": f"not determined: {e}"}
         return
-    diag.scale_check = diagnostics.scale_check(s, sd, how=how, dof=dof)
     if not diag.scale_check["consistent"]:
         messages.append(diag.scale_check["message"])
         diag.implausible.append({"check": "scale", "reason": diag.scale_check["message"]})

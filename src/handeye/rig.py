@@ -228,6 +228,15 @@ class RigCalibration:
     #: Failed plausibility checks, per camera: ``{"check", "camera", "reason"}`` (poor fit, units).
     implausible: list = field(default_factory=list)
     dof_terms: tuple | None = field(default=None, repr=False)     # for the dof of derived transforms
+    #: With ``estimate_scale``: the sensor scale of every (camera, target) pair, ``{(camera, target): s}``
+    #: (its translations times ``s`` are metric), and its standard deviation.
+    scale: dict | None = None
+    scale_std: dict | None = None
+    #: The scale check of every (camera, target) pair (without ``estimate_scale``): a list of
+    #: :func:`handeye.diagnostics.scale_check` dicts with ``camera`` and ``target``.
+    scale_check: list = field(default_factory=list)
+    #: The joint covariance including the scales (``estimate_scale``), for derived dof.
+    covariance_full: np.ndarray | None = field(default=None, repr=False)
     _derived: dict = field(default_factory=dict, repr=False)
 
     def _index(self, name: str) -> tuple[str, int]:
@@ -260,14 +269,28 @@ class RigCalibration:
         if wa != wb or a == b:
             raise OptionError(f"relative({a!r}, {b!r}): give two different cameras or two different targets")
         Ta, Tb = (self.X if wa == "X" else self.Z)[a], (self.X if wa == "X" else self.Z)[b]
-        L = np.zeros((6, self.covariance.shape[0]))
+        full = self.covariance if self.covariance_full is None else self.covariance_full
+        L = np.zeros((6, full.shape[0]))
         Jr = relative_jacobian(Ta, Tb)
         L[:, 6 * ia:6 * ia + 6], L[:, 6 * ib:6 * ib + 6] = Jr[:, :6], Jr[:, 6:]
-        cov = L @ self.covariance @ L.T
+        cov = L @ full @ L.T
         key = (a, b)
         if key not in self._derived:
-            self._derived[key] = tuple(derived_dof(L[h:h + 3], self.covariance, self.dof_terms) for h in (0, 3))
+            self._derived[key] = tuple(derived_dof(L[h:h + 3], full, self.dof_terms) for h in (0, 3))
         return se3.inv(Ta) @ Tb, 0.5 * (cov + cov.T), self._derived[key]
+
+    def scale_of(self, camera: str, target: str | None = None) -> tuple[float, float]:
+        """The estimated sensor scale of ``camera`` seeing ``target`` (default: the one target it
+        sees) and its standard deviation (``estimate_scale=True``)."""
+        if self.scale is None:
+            raise OptionError("the scales were not estimated (calibrate_rig(..., estimate_scale=True)); the scale "
+                              "check of every camera is in .scale_check")
+        keys = [k for k in self.scale if k[0] == camera and (target is None or k[1] == target)]
+        if len(keys) != 1:
+            seen = [k[1] for k in self.scale if k[0] == camera]
+            raise OptionError(f"scale_of({camera!r}, {target!r}): camera {camera!r} sees "
+                              f"{', '.join(map(repr, seen)) or 'no target'}; name one target")
+        return self.scale[keys[0]], self.scale_std[keys[0]]
 
     def stations_of(self, camera: str) -> np.ndarray:
         """The stations at which ``camera`` saw any target."""
@@ -303,6 +326,10 @@ class RigCalibration:
             for b in names[1:]:
                 T, cov, dof = self.relative(names[0], b)
                 lines.append(pose_line(f"{names[0]}_T_{b}", T, cov, dof))
+        for (cam, tgt), v in (self.scale or {}).items():
+            lines.append(f"  sensor scale of camera {cam}" + (f" (target {tgt})" if len(self.targets) > 1 else "")
+                         + f": {v:.6f} +- {self.scale_std[(cam, tgt)]:.6f} (1 sigma; its translations times this "
+                         "are metric)")
         lines.append("  (bounds: 95 % of the rotation angle / translation distance error; covariances "
                      "[dtheta, dt], R_true = Exp(dtheta) R_est, in the parent frame)")
         lines += ["  " + s for s in noise_lines(self.noise, self.noise_estimated, self.n_stations)]
@@ -375,7 +402,7 @@ def _camera_component(name: str, cameras: tuple) -> str:
 
 def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", cameras=None, noise="auto",
                   per_camera_noise: bool = False, method: str | None = None, orthonormalize: bool = False,
-                  parent_frame: str | None = None) -> RigCalibration:
+                  parent_frame: str | None = None, estimate_scale: bool = False) -> RigCalibration:
     """Calibrate several cameras (and targets) recorded at the same robot stations, jointly.
 
     Parameters
@@ -402,6 +429,11 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
         result does not depend on it.
     parent_frame : str, optional
         Name of X's parent frame (e.g. ``tool0`` eye-in-hand), else ``gripper`` / ``base``.
+    estimate_scale : bool
+        The sensor translations are known only up to scale: estimate one scale per (camera,
+        target) pair with the rest (``result.scale``, :meth:`RigCalibration.scale_of`).  Without it
+        the scale check runs for every pair (``result.scale_check``): a scale that differs from 1
+        beyond its uncertainty and by more than 1 % makes the result implausible, as for one camera.
 
     Raises
     ------
@@ -422,8 +454,9 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
     if not isinstance(method, str) or method not in solvers.names(kind="axzb"):
         raise OptionError(f"method: unknown AX = ZB closed form {method!r}; known: "
                           f"{', '.join(solvers.names(kind='axzb'))}")
-    if not isinstance(per_camera_noise, (bool, np.bool_)):
-        raise OptionError(f"per_camera_noise must be True or False, got {per_camera_noise!r}")
+    for name_, v in (("per_camera_noise", per_camera_noise), ("estimate_scale", estimate_scale)):
+        if not isinstance(v, (bool, np.bool_)):
+            raise OptionError(f"{name_} must be True or False, got {v!r}")
     if parent_frame is not None:
         _name(parent_frame, "parent_frame")
     noise = as_noise(noise)
@@ -442,37 +475,169 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
     P = motions.robot_poses(G, setup)
     K, T = len(obs.cameras), len(obs.targets)
     X0, notes = np.zeros((K, 4, 4)), []
+    main = np.zeros(K, int)
     for k in range(K):
-        X0[k], _, _, nk = _closed_form(P, obs, k, method)
+        X0[k], _, main[k], nk = _closed_form(P, obs, k, method)
         notes += nk
-    Z0 = np.zeros((T, 4, 4))
-    counts = obs.counts()
-    for t in range(T):
-        k = int(np.argmax(counts[:, t]))
-        if counts[k, t] == 0:
-            raise HandEyeError(f"target {obs.targets[t]!r} is seen by no camera")
-        o = np.flatnonzero((obs.camera == k) & (obs.target == t))
-        Z0[t] = motions.target_pose(G[obs.station[o]], obs.cam_T_target[o], X0[k], setup)[0]
-    rf = refine_joint(P, obs.cam_T_target, obs.station, obs.camera, obs.target, X0, Z0, setup=setup, noise=noise,
-                      per_camera=bool(per_camera_noise))
-    for key in ("sigmas", "sigmas_std"):        # per-camera components named by camera, not index
-        if key in rf.noise:
-            rf.noise[key] = {_camera_component(k, obs.cameras): v for k, v in rf.noise[key].items()}
+    key = obs.camera * T + obs.target
+    pairs = np.unique(key)
+    scale0 = None
+    if estimate_scale:
+        scale0 = _scale_start(G, obs, X0, main, pairs, setup)
+    Z0 = _initial_Z(G, obs, X0, _scaled(obs, key, pairs, scale0), setup)
+    args = (P, obs.cam_T_target, obs.station, obs.camera, obs.target)
+    rf = refine_joint(*args, X0, Z0, setup=setup, noise=noise, per_camera=bool(per_camera_noise),
+                      estimate_scale=bool(estimate_scale), scale0=scale0)
+    for key_ in ("sigmas", "sigmas_std"):        # per-camera components named by camera, not index
+        if key_ in rf.noise:
+            rf.noise[key_] = {_camera_component(k, obs.cameras): v for k, v in rf.noise[key_].items()}
     if not rf.converged:
         notes.append(f"the joint refinement did not converge in {rf.n_iterations} iterations")
-    Zi = P[obs.station] @ rf.X[obs.camera] @ obs.cam_T_target
+    Cs = _scaled(obs, key, pairs, rf.scale)
+    Zi = P[obs.station] @ rf.X[obs.camera] @ Cs
     rot, trans = se3.pose_error(Zi, rf.Z[obs.target])
     implausible = _plausibility(obs, rot, trans)
     notes += [b["reason"] for b in implausible]
+    checks = [] if estimate_scale else _scale_checks(args, rf, G, obs, X0, main, pairs, setup, noise,
+                                                     per_camera_noise, from_fit=not implausible)
+    for c in checks:
+        if not c["consistent"]:
+            implausible.append({"check": "scale", "camera": c["camera"], "reason": c["message"]})
+            notes.append(c["message"])
+    notes += _shared_target_notes(checks, obs)
     dof = {c: tuple(rf.dof_effective["X"][k]) for k, c in enumerate(obs.cameras)}
     dof.update({t: tuple(rf.dof_effective["Z"][j]) for j, t in enumerate(obs.targets)})
+    q = 6 * (K + T)
+    scale = scale_std = None
+    if estimate_scale:
+        names = [(obs.cameras[k], obs.targets[t]) for k, t in rf.scale_pairs]
+        scale = {nm: float(v) for nm, v in zip(names, rf.scale)}
+        scale_std = {nm: float(np.sqrt(rf.covariance[q + j, q + j])) for j, nm in enumerate(names)}
     for m in notes:
         warnings.warn(m, diagnostics.NearDegenerateWarning, stacklevel=2)
     return RigCalibration(
         setup=setup, cameras=obs.cameras, targets=obs.targets,
         X={c: rf.X[k] for k, c in enumerate(obs.cameras)}, Z={t: rf.Z[j] for j, t in enumerate(obs.targets)},
-        covariance=rf.covariance, dof=dof, noise=rf.noise, noise_estimated=rf.noise_estimated, n_stations=n,
+        covariance=rf.covariance[:q, :q], dof=dof, noise=rf.noise, noise_estimated=rf.noise_estimated, n_stations=n,
         observations=obs, base_T_gripper=G, residual_rot_deg=rot, residual_trans_mm=trans,
         initial={"X": {c: X0[k] for k, c in enumerate(obs.cameras)}, "Z": {t: Z0[j] for j, t in enumerate(obs.targets)}},
         converged=rf.converged, n_iterations=rf.n_iterations, warnings=list(dict.fromkeys(notes)),
-        parent_frame=parent_frame, dof_terms=rf.dof_terms, implausible=implausible)
+        parent_frame=parent_frame, dof_terms=rf.dof_terms, implausible=implausible,
+        scale=scale, scale_std=scale_std, scale_check=checks,
+        covariance_full=rf.covariance if estimate_scale else None)
+
+
+def _initial_Z(G, obs: Observations, X0, C, setup) -> np.ndarray:
+    """Every target's pose from the camera that sees it most (:func:`handeye.motions.target_pose`),
+    ``C`` the observations' poses (scaled when the scales are estimated)."""
+    Z0 = np.zeros((len(obs.targets), 4, 4))
+    counts = obs.counts()
+    for t in range(len(obs.targets)):
+        k = int(np.argmax(counts[:, t]))
+        if counts[k, t] == 0:
+            raise HandEyeError(f"target {obs.targets[t]!r} is seen by no camera")
+        o = np.flatnonzero((obs.camera == k) & (obs.target == t))
+        Z0[t] = motions.target_pose(G[obs.station[o]], C[o], X0[k], setup)[0]
+    return Z0
+
+
+def _scaled(obs: Observations, key, pairs, scale) -> np.ndarray:
+    """The observations' poses with the translations of each (camera, target) pair times its scale."""
+    if scale is None:
+        return obs.cam_T_target
+    C = obs.cam_T_target.copy()
+    C[:, :3, 3] *= np.asarray(scale)[np.searchsorted(pairs, key)][:, None]
+    return C
+
+
+def _scale_start(G, obs: Observations, X0, main, pairs, setup) -> np.ndarray:
+    """Starting scales (``estimate_scale``): per (camera, target) pair with 3 or more stations, the
+    scale of Shiu & Ahmad's translation equations on its motions
+    (:func:`handeye.refinement.solve_translation_and_scale`, as the single-camera path starts),
+    else that of the camera's most-seen target; the camera's X translation from its most-seen
+    target's equations (the closed form's assumed metric sensor translations)."""
+    from .refinement import solve_translation_and_scale
+
+    T = len(obs.targets)
+    out = np.ones(len(pairs))
+    for j, kt in enumerate(pairs):
+        k, t = divmod(int(kt), T)
+        o = np.flatnonzero((obs.camera == k) & (obs.target == t))
+        if len(o) < MIN_STATIONS:
+            continue
+        m = motions.build(G[obs.station[o]], obs.cam_T_target[o], setup=setup).explicit()
+        try:
+            tX, out[j] = solve_translation_and_scale(m.A, m.B, X0[k][:3, :3])
+        except DegenerateMotionError as e:
+            e.args = (f"camera {obs.cameras[k]!r} (target {obs.targets[t]!r}): {e}",)
+            raise
+        if t == main[k]:
+            X0[k] = se3.make(X0[k][:3, :3], tX)
+    for j, kt in enumerate(pairs):
+        k, t = divmod(int(kt), T)
+        if not np.flatnonzero((obs.camera == k) & (obs.target == t)).size >= MIN_STATIONS:
+            out[j] = out[int(np.searchsorted(pairs, k * T + main[k]))]
+    return out
+
+
+def _scale_checks(args, rf, G, obs: Observations, X0, main, pairs, setup, noise, per_camera_noise,
+                  from_fit: bool = True) -> list:
+    """The single-camera scale check (:func:`handeye.calibration.scale_verdict`: the maximum-likelihood
+    scale with X and Z, the jackknife guard under 10 stations, :func:`handeye.diagnostics.scale_check`'s
+    thresholds) for every (camera, target) pair: the joint model refitted with one scale per pair
+    free, started from the fit and its noise estimate, as for one camera; when the fit is already
+    implausible (poor fit, units), from the closed forms with their scales (:func:`_scale_start`:
+    a camera whose file is in millimetres is then found at scale 1000 rather than lost)."""
+    from .calibration import SCALE_JACKKNIFE_BELOW, scale_verdict
+    from .refinement.joint import refine_joint
+
+    K, T = len(obs.cameras), len(obs.targets)
+    key = obs.camera * T + obs.target
+    try:
+        if from_fit:
+            X1, Z1, s0 = rf.X, rf.Z, None
+        else:
+            X1 = X0.copy()
+            s0 = _scale_start(G, obs, X1, main, pairs, setup)
+            Z1 = _initial_Z(G, obs, X1, _scaled(obs, key, pairs, s0), setup)
+        rs = refine_joint(*args, X1, Z1, setup=setup, noise=noise, per_camera=bool(per_camera_noise),
+                          estimate_scale=True, scale0=s0, theta0=(rf.kind, rf.theta) if rf.noise_estimated else None)
+    except HandEyeError as e:
+        return [{"camera": c, "target": None, "scale": None, "consistent": True,
+                 "method": f"not determined: {e}"} for c in obs.cameras]
+    q = 6 * (K + T)
+    out = []
+    for j, (k, t) in enumerate(rs.scale_pairs):
+        o = np.flatnonzero((obs.camera == k) & (obs.target == t))
+        n = len(o)
+        mo = None
+        if rs.noise_estimated and MIN_STATIONS < n < SCALE_JACKKNIFE_BELOW:
+            mo = motions.build(G[obs.station[o]], obs.cam_T_target[o], setup=setup)
+        dof = rs.dof_scale[j] if rs.noise_estimated else None
+        try:
+            v = scale_verdict(float(rs.scale[j]), float(np.sqrt(rs.covariance[q + j, q + j])), dof,
+                              noise_estimated=rs.noise_estimated, motions=mo, R_X=rf.X[k][:3, :3], n=n)
+        except HandEyeError as e:
+            v = {"scale": None, "consistent": True, "method": f"not determined: {e}"}
+        cam, tgt = obs.cameras[k], obs.targets[t]
+        v = {"camera": cam, "target": tgt, "n_stations": n, **v}
+        if "message" in v:
+            v["message"] = f"camera {cam!r}" + (f" (target {tgt!r})" if T > 1 else "") + ": " + v["message"]
+        out.append(v)
+    return out
+
+
+def _shared_target_notes(checks: list, obs: Observations) -> list:
+    """A target whose every camera (two or more) fails the scale check the same way: its size is
+    the likely cause (a camera's and a target's share of a pair's scale are not separable; that
+    all cameras agree points at what they share)."""
+    notes = []
+    for tgt in obs.targets:
+        cs = [c for c in checks if c["target"] == tgt and c.get("scale") is not None]
+        if len(cs) >= 2 and all(not c["consistent"] for c in cs) and len({c["scale"] > 1 for c in cs}) == 1:
+            cams = ", ".join(c["camera"] for c in cs)
+            scales = ", ".join(f"{c['scale']:.4f}" for c in cs)
+            notes.append(f"every camera that sees target {tgt!r} ({cams}) finds its translations "
+                         f"{'longer' if cs[0]['scale'] > 1 else 'shorter'} than the robot's (scales {scales}): "
+                         "the target's square or tag size is the likely cause, not one camera's intrinsics")
+    return notes

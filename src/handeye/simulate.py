@@ -542,7 +542,7 @@ class RigStations:
 def rig_stations(rng: np.random.Generator, n: int, *, setup: str = "eye_in_hand", cameras=("cam0", "cam1"),
                  targets=("target",), kinematic_error: bool = True, fov_deg: float = 70.0, miss: float = 0.0,
                  sensor_rot: float = 0.0, sensor_trans: float = 0.0, robot_rot: float = 0.0,
-                 robot_trans: float = 0.0) -> RigStations:
+                 robot_trans: float = 0.0, camera_scale=None, target_scale=None) -> RigStations:
     """``n`` stations of a rig of ``cameras`` seeing ``targets``, recorded by an arm.
 
     The stations are :func:`arm_stations` views of the first camera and target (with the arm's
@@ -554,8 +554,20 @@ def rig_stations(rng: np.random.Generator, n: int, *, setup: str = "eye_in_hand"
     misses it with probability ``miss`` (the first camera never misses the first target).
     PnP-like sensor noise (:func:`add_pnp_noise`'s: optical-axis rotation 3x smaller, depth 5x
     larger) and white robot noise are optional (radians, metres).
+
+    ``camera_scale`` (``{camera: factor}``) and ``target_scale`` (``{target: factor}``, or one
+    factor for every target) multiply the sensor translations of that camera / of every camera
+    seeing that target, as :func:`arm_stations`' ``target_scale`` does for one camera (a camera's
+    focal length or its own target-size setting off; a board printed at 98 % gives 1 / 0.98).
     """
     cams, tgts = tuple(cameras), tuple(targets)
+    cam_scale = {c: 1.0 for c in cams} | dict(camera_scale or {})
+    if isinstance(target_scale, dict):
+        tgt_scale = {t: 1.0 for t in tgts} | target_scale
+    else:
+        tgt_scale = {t: 1.0 if target_scale is None else float(target_scale) for t in tgts}
+    if set(cam_scale) - set(cams) or set(tgt_scale) - set(tgts):
+        raise HandEyeError("rig_stations: camera_scale / target_scale name cameras and targets of the rig")
     st = arm_stations(rng, n, setup=setup, **({} if kinematic_error else
                                               dict(joint_offset_deg=0.0, length_mm=0.0, twist_deg=0.0)))
     X = {cams[0]: st.X}
@@ -585,6 +597,7 @@ def rig_stations(rng: np.random.Generator, n: int, *, setup: str = "eye_in_hand"
             if sensor_rot or sensor_trans:
                 C = perturb(rng, C, [sensor_rot, sensor_rot, sensor_rot / 3.0],
                             [sensor_trans, sensor_trans, 5.0 * sensor_trans], side="left")
+            C[:, :3, 3] *= cam_scale[c] * tgt_scale[t]
             C[~seen] = np.nan
             out[(c, t)] = C
     return RigStations(G, out, X, Z, st.setup, st.base_T_gripper_true)

@@ -72,7 +72,7 @@ def _rig_inputs(args) -> dict | None:
 
 #: Flags of 'handeye calibrate' that a rig does not take (what they do has no rig form yet).
 _NOT_FOR_RIGS = (("--bag", "bag"), ("--sync", "sync"), ("--robust", "robust"), ("--no-refine", "no_refine"),
-                 ("--estimate-scale", "estimate_scale"), ("--dof", "dof"), ("--camera-z", "camera_z"),
+                 ("--dof", "dof"), ("--camera-z", "camera_z"),
                  ("--report", "report"), ("--camera-frame", "camera_frame"), ("--child-frame", "child_frame"),
                  ("--overlays", "overlays"), ("--refine-intrinsics", "refine_intrinsics"),
                  ("--refine-offset", "refine_offset"), ("--offset", "offset"))
@@ -122,7 +122,8 @@ def _run_calibrate_rig(args, rig: dict) -> int:
         inputs = {"robot": args.robot, **{f"images {c}": g for c, _, g in rig["images"]}}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")     # warnings are part of the result and printed below
-        result = calibrate_rig(G, Observations(**fields), setup=setup, noise=noise, parent_frame=args.parent_frame)
+        result = calibrate_rig(G, Observations(**fields), setup=setup, noise=noise, parent_frame=args.parent_frame,
+                               estimate_scale=bool(getattr(args, "estimate_scale", False)))
     from ..io.rig import rig_result_dict
     from ._outputs import _gate_exports, _implausible_exit
 

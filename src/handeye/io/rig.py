@@ -32,7 +32,7 @@ from .atomic import Outputs
 from .exports import (_launch_file, _launch_node, _matrix_rows, _static_args, _text, _urdf_joint, _xml,
                       _xml_head, format_from_path)
 from .poses import load_structured
-from .results import _Bad, _frame, _int, _map, _matrix, _need, _nums, _pose, _str, _uncertainty, check_not_input, dump
+from .results import _Bad, _frame, _int, _map, _matrix, _need, _num, _nums, _pose, _str, _uncertainty, check_not_input, dump
 
 #: Export formats of a rig result (every camera's X in one file).
 RIG_FORMATS = ("yaml", "json", "ros2-static", "launch", "urdf", "matrix")
@@ -96,17 +96,28 @@ def rig_result_dict(result, *, inputs: dict | None = None) -> dict:
         "noise": noise,
         "refinement": {"converged": bool(result.converged), "iterations": int(result.n_iterations)},
         "warnings": list(result.warnings),
-        "diagnostics": {"implausible": [dict(b) for b in getattr(result, "implausible", [])]},
+        "diagnostics": {"implausible": [dict(b) for b in getattr(result, "implausible", [])],
+                        "scale_check": [_plain(c) for c in getattr(result, "scale_check", [])]},
         "observations": {"layout": OBS_LAYOUT, "rows": np.concatenate(
             [np.stack([obs.station, obs.camera, obs.target], 1).astype(float), _rows7(obs.cam_T_target)],
             1).tolist() if len(obs.station) else []},
         "samples": {"layout": POSE_LAYOUT, "base_T_gripper": _rows7(result.base_T_gripper)},
     }
+    if getattr(result, "scale", None):
+        data["scales"] = [{"camera": c, "target": t, "scale": float(v), "std": float(result.scale_std[(c, t)]),
+                           "meaning": "this camera's translations of this target times scale are metric"}
+                          for (c, t), v in result.scale.items()]
     for row in data["observations"]["rows"]:
         row[:3] = [int(v) for v in row[:3]]
     if inputs:
         data["inputs"] = {str(k): str(v) for k, v in inputs.items()}
     return data
+
+
+def _plain(d: dict) -> dict:
+    """A scale check's dict with plain numbers (None for what is not determined)."""
+    return {k: (None if v is None else v if isinstance(v, (str, bool)) else
+                int(v) if isinstance(v, (int, np.integer)) else float(v)) for k, v in d.items()}
 
 
 def _names(data, key, block) -> list:
@@ -203,6 +214,32 @@ def _check(data) -> dict:
         for k, b in enumerate(imp):
             for key, v in _map(b, f"diagnostics.implausible[{k}]").items():
                 _str(v, f"diagnostics.implausible[{k}].{key}", max_len=10_000)
+        checks = _map(data["diagnostics"], "diagnostics").get("scale_check", [])
+        if not isinstance(checks, list) or len(checks) > MAX_NAMES * MAX_NAMES:
+            raise _Bad("diagnostics.scale_check", "expected a list")
+        for k, c in enumerate(checks):
+            f = f"diagnostics.scale_check[{k}]"
+            c = _map(c, f)
+            for key in ("scale", "std"):
+                if c.get(key) is not None:
+                    _num(c[key], f"{f}.{key}", lo=0.0)
+            if not isinstance(c.get("consistent", True), bool):
+                raise _Bad(f"{f}.consistent", "expected true or false")
+    if "scales" in data:
+        sc = data["scales"]
+        if not isinstance(sc, list) or len(sc) > MAX_NAMES * MAX_NAMES:
+            raise _Bad("scales", "expected a list of {camera, target, scale, std}")
+        cams, tgts = {c["name"] for c in out["cameras"]}, {t["name"] for t in out["targets"]}
+        for k, c in enumerate(sc):
+            f = f"scales[{k}]"
+            c = _map(c, f)
+            if _str(_need(c, "camera", f), f"{f}.camera", max_len=1000) not in cams:
+                raise _Bad(f"{f}.camera", f"{c['camera']!r} is not a camera of the file")
+            if _str(_need(c, "target", f), f"{f}.target", max_len=1000) not in tgts:
+                raise _Bad(f"{f}.target", f"{c['target']!r} is not a target of the file")
+            if not _num(_need(c, "scale", f), f"{f}.scale", lo=0.0) > 0:
+                raise _Bad(f"{f}.scale", "must be positive")
+            _num(_need(c, "std", f), f"{f}.std", lo=0.0)
     for key in ("noise", "conventions", "refinement", "inputs"):
         if key in data:
             _map(data[key], key)

@@ -77,6 +77,12 @@ class JointRefinement:
     kind: str | None = None
     theta: np.ndarray | None = field(default=None, repr=False)
     dof_terms: tuple | None = field(default=None, repr=False)   # (A, F, active) of the variance components
+    #: With ``estimate_scale``: the sensor scale of every (camera, target) pair observed, ``(S,)``,
+    #: the pairs ``(S, 2)`` (camera, target indices, in the order of ``camera * T + target``), and
+    #: their effective dof; the covariance then has ``6K + 6T + S`` rows, the scales last.
+    scale: np.ndarray | None = None
+    scale_pairs: np.ndarray | None = None
+    dof_scale: list | None = None
 
 
 def _components(kind: str, n_cameras: int, per_camera: bool) -> list:
@@ -92,7 +98,8 @@ def _components(kind: str, n_cameras: int, per_camera: bool) -> list:
 
 def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_hand", noise="auto",
                  per_camera: bool = False, max_iterations: int = 200, tol: float = 1e-9, noise_tol: float = 1e-5,
-                 small_sample: bool = True) -> JointRefinement:
+                 small_sample: bool = True, estimate_scale: bool = False, scale0=None,
+                 theta0: tuple | None = None) -> JointRefinement:
     """Joint ML refinement of K hand-eye transforms and T target poses (module docstring).
 
     Parameters
@@ -109,6 +116,14 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
         (sigmas or one 6x6 covariance per pose).
     per_camera : bool
         Estimate the sensor variance components of every camera separately.
+    estimate_scale : bool
+        Also estimate one sensor scale per (camera, target) pair observed: its translations are
+        multiplied by ``s`` (the ``s`` of :mod:`handeye.refinement.model`, eq. (1), column ``ds``
+        of eq. (3)), starting from ``scale0`` (``(S,)``, default 1).  The robot's translations are
+        metric, so every pair's scale is determined; a camera's and a target's share of it are not.
+    theta0 : (kind, theta), optional
+        Variance components to start from (a previous fit's ``kind`` and ``theta`` on the same
+        observations), as in :func:`handeye.refinement.refine`.
 
     Raises
     ------
@@ -124,8 +139,12 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
     n, m, K, T = len(P), len(C), len(X), len(Z)
     pairs, slot = np.unique(camera * T + target, return_inverse=True)
     slot = slot.ravel()
-    S, D, p = len(pairs), 6 * len(pairs), 6 * (K + T)
+    S, D, p = len(pairs), 6 * len(pairs), 6 * (K + T) + (len(pairs) if estimate_scale else 0)
+    q = 6 * (K + T)                                             # the pose parameters; the scales follow
     slot_camera = pairs // T
+    scale = np.ones(S) if scale0 is None else np.array(scale0, dtype=float).reshape(-1)
+    if scale.shape != (S,) or not np.all(np.isfinite(scale) & (scale > 0)):
+        raise HandEyeError(f"scale0: {S} positive finite scales expected (one per camera and target pair)")
     grid = np.full((n, S), -1)
     grid[station, slot] = np.arange(m)
     if (grid[station, slot] != np.arange(m)).any():
@@ -160,10 +179,12 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
         for s in range(S):                                     # one vectorized call per (camera, target)
             o = np.flatnonzero(slot == s)
             k, t = int(slot_camera[s]), int(pairs[s] % T)
-            Jo, Jgo, Jso, ro = _jacobians(P[station[o]], C[o], X[k], Z[t], 1.0, setup, False)
+            Jo, Jgo, Jso, ro = _jacobians(P[station[o]], C[o], X[k], Z[t], scale[s], setup, estimate_scale)
             rows, st = slice(6 * s, 6 * s + 6), station[o]
             J[st, rows, 6 * k:6 * k + 6] = Jo[:, :, :6]
             J[st, rows, 6 * (K + t):6 * (K + t) + 6] = Jo[:, :, 6:12]
+            if estimate_scale:
+                J[st, rows, q + s] = Jo[:, :, 12]
             Jg[st, rows], Js[st, rows], r[st, rows] = Jgo, Jso, ro
         return J, Jg, Js, r
 
@@ -224,6 +245,10 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
         else:
             theta = np.where(unit, vr / 2, vt / 2)
         floors = np.maximum(np.where(unit, vr, vt) * RELATIVE_FLOOR, VARIANCE_FLOOR)
+        if theta0 is not None and theta0[0] == kind and len(theta0[1]) == len(theta):
+            # as in refine(): components held at their floors restart from the isotropic start
+            t0 = np.asarray(theta0[1], dtype=float)
+            theta = np.where(t0 > 4 * floors, t0, theta)
     converged, it, dtheta = False, 0, 0.0
     for it in range(1, max_iterations + 1):
         if not given:
@@ -254,9 +279,14 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
             "(condition {cond:.3g})") if it == 1 else None)
         X = np.stack([_retract(X[k], delta[6 * k:6 * k + 6]) for k in range(K)])
         Z = np.stack([_retract(Z[t], delta[6 * (K + t):6 * (K + t) + 6]) for t in range(T)])
+        if estimate_scale:
+            scale = scale + delta[q:]
+            if not np.all(scale > 0):
+                raise HandEyeError("the sensor scales are not determined by these stations (a scale went negative "
+                                   "in the refinement): the robot must translate as well as rotate between stations")
         J, Jg, Js, r = linearize(X, Z)
-        scale = 1.0 + max(np.abs(X[:, :3, 3]).max(), np.abs(Z[:, :3, 3]).max())
-        if float(np.max(np.abs(delta)) / scale) < tol and (given or dtheta < noise_tol):
+        size = 1.0 + max(np.abs(X[:, :3, 3]).max(), np.abs(Z[:, :3, 3]).max())
+        if float(np.max(np.abs(delta)) / size) < tol and (given or dtheta < noise_tol):
             converged = True
             break
 
@@ -273,6 +303,7 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
     cov = np.linalg.inv(H)
     cov = 0.5 * (cov + cov.T)
     blocks = [slice(6 * b + h, 6 * b + h + 3) for b in range(K + T) for h in (0, 3)]
+    blocks += [slice(q + j, q + j + 1) for j in range(p - q)]
     if given:
         desc = {"model": "given", "level": "given", "pose_noise": noise.to_dict()}
         nu = [float("inf")] * len(blocks)
@@ -292,12 +323,16 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
                 "sigmas_std": dict(zip((c[0] for c in comps), sigma_stds(theta, F, active))),
                 "pose_noise": noise.to_dict()}
         terms = (A, F, active)
-    nu = np.asarray(nu, float).reshape(K + T, 2)
+    nu_scale = list(np.asarray(nu, float)[2 * (K + T):])
+    nu = np.asarray(nu, float)[:2 * (K + T)].reshape(K + T, 2)
     obs_r = r.reshape(n, S, 6)[station, slot]
     return JointRefinement(
         X=X, Z=Z, covariance=cov, dof_effective={"X": nu[:K].tolist(), "Z": nu[K:].tolist()}, noise=desc,
         noise_estimated=not given, residuals=obs_r, mahalanobis=np.sqrt(d2), cost=float(np.sum(d2)),
-        n_iterations=it, converged=converged, kind=kind, theta=theta, dof_terms=terms)
+        n_iterations=it, converged=converged, kind=kind, theta=theta, dof_terms=terms,
+        scale=scale if estimate_scale else None,
+        scale_pairs=np.stack([slot_camera, pairs % T], 1) if estimate_scale else None,
+        dof_scale=[float(v) for v in nu_scale] if estimate_scale else None)
 
 
 def derived_dof(L: np.ndarray, cov: np.ndarray, terms) -> float:
