@@ -128,6 +128,69 @@ def run(setup, arms, seed):
     return arr, refused, time.perf_counter() - t0
 
 
+#: Wrong-scale scenarios: (label, factor on camera b's translations, factor on every camera's).
+SCALES = (("clean", 1.0, 1.0), ("camera b x 0.98", 0.98, 1.0), ("camera b x 1.02", 1.02, 1.0),
+          ("target x 0.98 (all cameras)", 1.0, 0.98), ("target x 1.02 (all cameras)", 1.0, 1.02))
+#: Scenarios also calibrated with estimate_scale=True.
+ESTIMATED = ("clean", "camera b x 1.02", "target x 0.98 (all cameras)")
+
+
+def scaled(stacks, cam_factor, all_factor):
+    out = {}
+    for (c, t), C in stacks.items():
+        C = C.copy()
+        C[:, :3, 3] *= all_factor * (cam_factor if c == "b" else 1.0)
+        out[(c, t)] = C
+    return out
+
+
+def run_scale(setup, arms, seed):
+    """Per station count and scenario: how often the scale check flags the scaled cameras
+    (detection) and the others (false alarms), and with estimate_scale=True the X error against
+    the reference, the coverage of X's bounds and of the scale's 95 % interval."""
+    from scipy.stats import t as student
+
+    rng = np.random.default_rng(seed)
+    out = {(n, lab): {"flag": [], "false": [], "err": [], "cover": [], "scale_cover": [], "scale_err": []}
+           for n in STATIONS for lab, _, _ in SCALES}
+    refused = 0
+    t0 = time.perf_counter()
+    for _ in range(arms):
+        rs = simulate.rig_stations(rng, REF_STATIONS + sum(STATIONS), setup=setup, cameras=CAMS, miss=MISS, **PNP)
+        cut = slice(0, REF_STATIONS)
+        ref = quiet(handeye.calibrate_rig, rs.base_T_gripper[cut], {k: v[cut] for k, v in rs.cam_T_target.items()},
+                    setup=setup, noise=REF_NOISE)
+        start = REF_STATIONS
+        for n in STATIONS:
+            cut, start = slice(start, start + n), start + n
+            G, stacks = rs.base_T_gripper[cut], {k: v[cut] for k, v in rs.cam_T_target.items()}
+            for lab, fb, fa in SCALES:
+                o = out[(n, lab)]
+                data = scaled(stacks, fb, fa)
+                try:
+                    rig = quiet(handeye.calibrate_rig, G, data, setup=setup)
+                    est = quiet(handeye.calibrate_rig, G, data, setup=setup, estimate_scale=True) \
+                        if lab in ESTIMATED else None
+                except HandEyeError:
+                    refused += 1
+                    continue
+                for v in rig.scale_check:
+                    off = fa * (fb if v["camera"] == "b" else 1.0) != 1.0
+                    (o["flag"] if off else o["false"]).append(not v["consistent"])
+                if est is None:
+                    continue
+                for c in CAMS:
+                    o["err"].append(se3.pose_error(est.X[c], ref.X[c]))
+                    o["cover"].append(inside(est.X[c], ref.X[c], est.covariance_of(c), est.dof[c]))
+                    sc, sd = est.scale_of(c)
+                    f = fa * (fb if c == "b" else 1.0)
+                    q = student.isf(0.025, max(est.scale_dof[(c, "target")], 1.0))
+                    o["scale_err"].append(abs(sc * f - 1.0))
+                    o["scale_cover"].append(abs(sc - 1.0 / f) <= q * sd)
+    res = {k: {kk: np.array(vv, float) for kk, vv in v.items()} for k, v in out.items()}
+    return res, refused, time.perf_counter() - t0
+
+
 def med(a) -> str:
     return f"{np.median(a[:, 0]):.4f} / {np.median(a[:, 1]):.3f}"
 
@@ -140,8 +203,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--arms", type=int, default=60)
+    ap.add_argument("--scale-arms", type=int, default=40)
     args = ap.parse_args()
     arms = 3 if args.quick else args.arms
+    scale_arms = 2 if args.quick else args.scale_arms
     acc_rows, cov_rows, total = [], [], 0.0
     for setup in ("eye_in_hand", "eye_to_hand"):
         res, refused, sec = run(setup, arms, 17 + len(setup))
@@ -155,6 +220,27 @@ def main() -> None:
             cov_rows.append([label, n, k, refused[n], pct(cover["joint_X"]), pct(cover["single_X"]),
                              pct(cover["joint_rel"]), pct(cover["joint_X_phys"]), pct(cover["single_X_phys"])])
             print(acc_rows[-1], cov_rows[-1], flush=True)
+    scale_rows, scale_sec = [], 0.0
+    for setup in ("eye_in_hand", "eye_to_hand"):
+        res, refused, sec = run_scale(setup, scale_arms, 29 + len(setup))
+        scale_sec += sec
+        label = setup.replace("_", "-")
+        for n in STATIONS:
+            for lab, _, _ in SCALES:
+                o = res[(n, lab)]
+
+                def frac(a):
+                    return f"{int(a.sum())} / {len(a)}" if len(a) else "-"
+
+                est = lab in ESTIMATED and len(o["err"])
+                scale_rows.append([label, n, lab, frac(o["flag"]), frac(o["false"]),
+                                   med(o["err"]) if est else "-", pct(o["cover"]) if est else "-",
+                                   f"{100 * np.median(o['scale_err']):.2f} %" if est else "-",
+                                   f"{100 * o['scale_cover'].mean():.1f}" if est else "-"])
+                print(scale_rows[-1], flush=True)
+        if refused:
+            print(f"{label}: {refused} scenario fits refused", flush=True)
+    total += scale_sec
     se = 100 * np.sqrt(0.95 * 0.05 / max(arms, 1))
     text = f"""## Camera rigs: joint calibration against separate ones
 
@@ -191,6 +277,22 @@ single camera ({arms} arms; the joint X and `a_T_b` pool 3 and 2 correlated chec
 
 {table(["setup", "stations", "arms", "refused", "X joint vs reference", "X single camera vs reference",
         "a_T_b joint", "X joint vs physical", "X single camera vs physical"], cov_rows)}
+
+### Wrong target scale ({scale_arms} arms per setup, {scale_sec:.0f} s)
+
+The same simulated rigs (arm kinematic error, PnP-like noise, cameras missing stations), with
+camera `b`'s translations scaled by 0.98 or 1.02 (its intrinsics or its own target size off) or
+every camera's (the shared board printed at the wrong size).  Default `calibrate_rig`: the
+scale check of every camera (one scale per camera, the single-camera model and thresholds:
+flagged beyond 1 % and beyond its 99.9 % interval; below 10 stations the std is at least the
+jackknife's).  "Flagged": scaled cameras flagged / scaled cameras checked; "false alarms":
+unscaled cameras flagged / unscaled cameras checked.  With `estimate_scale=True` (three of the
+scenarios): the median X error against the clean reference (deg / mm), the coverage of X's 95 %
+bounds (rotation / translation), the median error of the estimated scale and the coverage of its
+95 % interval (Student t on its Satterthwaite dof).
+
+{table(["setup", "stations", "scenario", "flagged", "false alarms", "X error, scale estimated",
+        "X coverage, scale estimated", "scale error", "scale 95 % interval covers"], scale_rows)}
 """
     if args.quick:
         print(text)

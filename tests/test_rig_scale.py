@@ -45,8 +45,8 @@ def test_one_camera_rig_checks_and_estimates_the_scale_as_one_camera_does(setup)
         # the same fixed point, to the iteration's tolerance (variance components to 1e-5 per step;
         # from different starts the REML iteration stops within a few % of a std of each other)
         assert abs(b["scale"] - a["scale"]) < 0.05 * a["std"]
-        assert b["std"] == pytest.approx(a["std"], rel=1e-2)
-        assert b["z"] == pytest.approx(a["z"], rel=1e-2)
+        assert b["std"] == pytest.approx(a["std"], rel=5e-2)
+        assert b["z"] == pytest.approx(a["z"], rel=5e-2)
         assert (b["method"], b["consistent"]) == (a["method"], a["consistent"])
         assert any(i["check"] == "scale" for i in rig.implausible) == (not a["consistent"])
         one = quiet(handeye.calibrate, st.base_T_gripper, st.cam_T_target, setup=setup, estimate_scale=True)

@@ -232,6 +232,7 @@ class RigCalibration:
     #: (its translations times ``s`` are metric), and its standard deviation.
     scale: dict | None = None
     scale_std: dict | None = None
+    scale_dof: dict | None = None             # the effective dof of each scale's variance (Satterthwaite)
     #: The scale check of every (camera, target) pair (without ``estimate_scale``): a list of
     #: :func:`handeye.diagnostics.scale_check` dicts with ``camera`` and ``target``.
     scale_check: list = field(default_factory=list)
@@ -508,11 +509,12 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
     dof = {c: tuple(rf.dof_effective["X"][k]) for k, c in enumerate(obs.cameras)}
     dof.update({t: tuple(rf.dof_effective["Z"][j]) for j, t in enumerate(obs.targets)})
     q = 6 * (K + T)
-    scale = scale_std = None
+    scale = scale_std = scale_dof = None
     if estimate_scale:
         names = [(obs.cameras[k], obs.targets[t]) for k, t in rf.scale_pairs]
         scale = {nm: float(v) for nm, v in zip(names, rf.scale)}
         scale_std = {nm: float(np.sqrt(rf.covariance[q + j, q + j])) for j, nm in enumerate(names)}
+        scale_dof = {nm: float(v) for nm, v in zip(names, rf.dof_scale)}
     for m in notes:
         warnings.warn(m, diagnostics.NearDegenerateWarning, stacklevel=2)
     return RigCalibration(
@@ -523,7 +525,7 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
         initial={"X": {c: X0[k] for k, c in enumerate(obs.cameras)}, "Z": {t: Z0[j] for j, t in enumerate(obs.targets)}},
         converged=rf.converged, n_iterations=rf.n_iterations, warnings=list(dict.fromkeys(notes)),
         parent_frame=parent_frame, dof_terms=rf.dof_terms, implausible=implausible,
-        scale=scale, scale_std=scale_std, scale_check=checks,
+        scale=scale, scale_std=scale_std, scale_dof=scale_dof, scale_check=checks,
         covariance_full=rf.covariance if estimate_scale else None)
 
 
