@@ -122,6 +122,7 @@ def calibrate(
     seed: int = 0,
     dof: int = 6,
     camera_z: float | None = None,
+    camera_yaw: float | None = None,
 ) -> Calibration:
     """Hand-eye calibration from absolute poses.
 
@@ -175,6 +176,12 @@ def calibrate(
         camera's height above the flange, eye-in-hand, or above the robot base, eye-to-hand),
         from CAD or a touch measurement.  The result marks it as given (``result.given``) and
         its covariance has zero variance along it.
+    camera_yaw : float, optional
+        With ``dof=4``, for stations whose translations do not fix X's rotation about the axis
+        (the tool turns about the axis without moving around it): that rotation, given as the
+        yaw (radians) of X's rotation in X's parent frame (``R_X = Rz(yaw) Ry(pitch) Rx(roll)``,
+        ROS / URDF rpy; :func:`handeye.reduced.yaw`), e.g. the camera's mounting angle about the
+        flange from CAD.  Held like ``camera_z`` (zero variance along it, marked as given).
 
     Returns
     -------
@@ -214,7 +221,7 @@ def calibrate(
             f"{len(G)} stations give at most one independent motion; Zhuang & Roth 1991, Theorem 1 "
             "needs two motions with non-parallel axes: record at least 3 stations", "too_few_motions")
     _check_stations_move(G)
-    reduced_opts = _reduced_options(dof, camera_z, estimate_scale)
+    reduced_opts = _reduced_options(dof, camera_z, estimate_scale, camera_yaw)
     noise = as_noise(noise)                 # a Noise: given, or the components to estimate
     n = len(G)
     inl = np.ones(n, bool)
@@ -322,8 +329,8 @@ def _poor_fit(rot_deg: np.ndarray, trans_mm: np.ndarray, cam_T_target: np.ndarra
             "doctor' (inverted poses, units, setup) or reject outlier stations with robust=True")
 
 
-def _reduced_options(dof, camera_z, estimate_scale) -> dict | None:
-    """Check ``dof`` / ``camera_z`` (:func:`calibrate`); ``None`` for the full problem."""
+def _reduced_options(dof, camera_z, estimate_scale, camera_yaw=None) -> dict | None:
+    """Check ``dof`` / ``camera_z`` / ``camera_yaw`` (:func:`calibrate`); ``None`` for the full problem."""
     from . import reduced
     from .errors import OptionError
 
@@ -331,9 +338,18 @@ def _reduced_options(dof, camera_z, estimate_scale) -> dict | None:
         raise OptionError(f"dof must be one of {reduced.DOFS} (6: the full problem; 4: a robot that turns the tool "
                           f"about one axis only, e.g. a SCARA), got {dof!r}")
     if dof == 6:
-        if camera_z is not None:
-            raise OptionError("camera_z applies only with dof=4 (a 6-axis robot's data determine X completely)")
+        if camera_z is not None or camera_yaw is not None:
+            raise OptionError(f"{'camera_z' if camera_z is not None else 'camera_yaw'} applies only with dof=4 (a 6-axis "
+                              "robot's data determine X completely)")
         return None
+    yaw = None
+    if camera_yaw is not None:
+        try:
+            yaw = float(camera_yaw)
+        except (TypeError, ValueError):
+            raise OptionError(f"camera_yaw must be a number of radians, got {camera_yaw!r}") from None
+        if not np.isfinite(yaw) or abs(yaw) > 2 * np.pi:
+            raise OptionError(f"camera_yaw must be a finite angle in radians (|yaw| <= 2 pi), got {camera_yaw!r}")
     if camera_z is None:
         raise OptionError("dof=4 needs camera_z: the z coordinate (metres) of X's translation in X's parent frame, "
                           "which no data of a robot turning about one axis determine (from CAD or a touch measurement)")
@@ -346,7 +362,7 @@ def _reduced_options(dof, camera_z, estimate_scale) -> dict | None:
     if estimate_scale:
         raise OptionError("estimate_scale is not available with dof=4: the 4-DOF closed form that starts the "
                           "refinement assumes metric sensor translations (the default scale check still runs)")
-    return {"dof": 4, "camera_z": z}
+    return {"dof": 4, "camera_z": z, "camera_yaw": yaw}
 
 
 def _reduced_start(Gi, Ci, setup, pairing, reference, opts):
@@ -360,12 +376,17 @@ def _reduced_start(Gi, Ci, setup, pairing, reference, opts):
     m = motions.build(Gi, Ci, setup=setup, pairing=pairing, reference=reference)
     A, B, pairs = m.A, m.B, m.pairs
     diag = diagnostics.check_motions(m, emit=False, single_axis=True)
-    X, Z, info = reduced.closed_form(P, Ci, opts["camera_z"], axis)
+    yaw = opts.get("camera_yaw")
+    X, Z, info = reduced.closed_form(P, Ci, opts["camera_z"], axis, camera_yaw=yaw)
     diag.sigma_min_G = None
     given = {"dof": 4, "camera_z_m": opts["camera_z"], "frame": frame,
              "what": f"z of X's translation in the {frame} frame (the position of X along the robot's rotation axis)",
              "axis_X": np.round(axis["k_X"], 12).tolist(), "axis_Z": np.round(axis["k_Z"], 12).tolist(),
              "off_axis_rms_deg": axis["off_axis_rms_deg"]}
+    if yaw is not None:
+        given.update(camera_yaw_deg=float(np.degrees(yaw)),
+                     what_yaw=f"yaw of X's rotation in the {frame} frame (R = Rz(yaw) Ry(pitch) Rx(roll), ROS rpy: "
+                              "the rotation of X about the robot's axis)")
     return X, Z, diag, A, B, pairs, given
 
 
@@ -381,13 +402,25 @@ def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, l
         from . import reduced
 
         X, Z, diag, A, B, pairs, given = _reduced_start(Gi, Ci, setup, pairing, reference, reduced_opts)
+        yaw = reduced_opts.get("camera_yaw")
         rf = None
         if refine:
             sub = noise.subset(inl)
-            rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss, fixed=reduced.fixed_directions(12))
+            rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss,
+                                fixed=reduced.fixed_directions(12, None if yaw is None else X))
+            for _ in range(3 if yaw is not None else 0):
+                # the yaw is held to first order: set it exactly, then refine from there (its drift
+                # is second order in the step, 1e-7 rad after the first refinement)
+                if abs(np.angle(np.exp(1j * (float(reduced.yaw(rf.X[:3, :3])) - yaw)))) < 1e-12:
+                    break
+                X1 = reduced.hold_yaw(rf.X, np.asarray(given["axis_X"]), yaw)
+                rf = _refine.refine(Gi, Ci, X1, rf.Z, setup=setup, noise=sub, loss=loss,
+                                    fixed=reduced.fixed_directions(12, X1),
+                                    theta0=(rf.kind, rf.theta) if rf.noise_estimated else None)
             X, Z = rf.X, rf.Z
+        Xh = X if yaw is not None else None
         return {"X": X, "Z": Z, "scale": 1.0, "rf": rf, "diag": diag, "n_motions": len(A), "A": A, "B": B,
-                "pairs": pairs, "given": given, "fixed": reduced.fixed_directions,
+                "pairs": pairs, "given": given, "fixed": lambda p: reduced.fixed_directions(p, Xh),
                 "warnings": list(dict.fromkeys(diag.warnings))}
     # the one motion representation of this fit: every rotation converted once, shared by the
     # Lemma 2 checks, the solver, the half-turn check, sigma_min(G), the planarity test and the
@@ -472,6 +505,28 @@ def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
     return s, float(np.sqrt((len(loo) - 1) / len(loo) * np.sum((loo - loo.mean()) ** 2)))
 
 
+def scale_verdict(s: float, sd: float | None, dof, *, noise_estimated: bool, motions=None, R_X=None,
+                  n: int | None = None) -> dict:
+    """The scale check of a maximum-likelihood fit with the scale free (:func:`diagnostics.scale_check`):
+    the scale ``s`` (the factor of the sensor translations), its std ``sd`` and effective dof.
+
+    With an estimated noise model and fewer than :data:`SCALE_JACKKNIFE_BELOW` stations the
+    estimated noise model understates the scale's std (its z-scores had std 1.8 at 5-6
+    stations); the model-free jackknife over stations (:func:`_closed_form_scale` on ``motions``,
+    the stations' motions, with X's rotation ``R_X``) does not, so the std is the larger of the
+    two and the check only fires when both say the scale is off.  Used by :func:`calibrate` and,
+    per camera and target, by :func:`handeye.calibrate_rig`.
+    """
+    from . import refinement as _refine
+
+    how = "maximum likelihood with X and Z"
+    if noise_estimated and motions is not None and n < SCALE_JACKKNIFE_BELOW:
+        _, sd_jk = _closed_form_scale(motions, R_X, n, _refine)
+        if sd_jk is not None and (sd is None or sd_jk > sd):
+            sd, dof, how = sd_jk, n - 1, how + " (std: jackknife over stations)"
+    return diagnostics.scale_check(s, sd, how=how, dof=dof)
+
+
 def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale, _refine) -> None:
     """The checks that make a result implausible (``diag.implausible``): the scale check, the
     residuals' chi-square against a given noise model, implausible magnitudes.  Warnings are
@@ -486,7 +541,7 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
     if rf is not None and not rf.noise_estimated:
         from scipy.special import chdtrc          # chi2.sf without importing scipy.stats
 
-        dof = 6 * len(G) - rf.covariance_full.shape[0] + (1 if fit.get("fixed") else 0)
+        dof = 6 * len(G) - rf.covariance_full.shape[0] + (len(fit["fixed"](12)) if fit.get("fixed") else 0)
         p = float(chdtrc(dof, rf.cost))
         if p < GIVEN_NOISE_ALPHA:
             m = (f"the residuals are far beyond the given noise (chi-square {rf.cost:.4g} on {dof} degrees of freedom, "
@@ -503,41 +558,36 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
             rs = _refine.refine(G, C, fit["X"], fit["Z"], setup=setup,
                                 noise=noise, loss=loss, estimate_scale=True, scale0=1.0, fixed=fixed,
                                 theta0=(rf.kind, rf.theta) if rf.noise_estimated else None)
-            s, sd, how = rs.scale, rs.scale_std, "maximum likelihood with X and Z"
             # the scale's own effective dof (Satterthwaite): with few stations its std rests on
             # far fewer residuals than the total dof, and the total made 4-6 % of clean 4-6-station
             # data sets fail a 0.1 % test
             dof = rs.noise.get("dof_effective", {}).get("scale", rs.noise.get("dof")) if rs.noise_estimated else None
-            if rs.noise_estimated and len(G) < SCALE_JACKKNIFE_BELOW and fit.get("motions") is not None \
-                    and not fit.get("fixed"):
-                # with few stations the estimated noise model understates the scale's std (its
-                # z-scores had std 1.8 at 5-6 stations); the model-free jackknife over stations
-                # does not, so the check only fires when both say the scale is off
-                _, sd_jk = _closed_form_scale(fit["motions"], fit["X"][:3, :3], len(G), _refine)
-                if sd_jk is not None and sd_jk > sd:
-                    sd, dof, how = sd_jk, len(G) - 1, how + " (std: jackknife over stations)"
+            diag.scale_check = scale_verdict(rs.scale, rs.scale_std, dof, noise_estimated=rs.noise_estimated,
+                                             motions=None if fit.get("fixed") else fit.get("motions"),
+                                             R_X=fit["X"][:3, :3], n=len(G))
         elif fit.get("fixed"):
             raise HandEyeError("the 4-DOF closed form assumes metric sensor translations (refine to check the scale)")
         else:
             s, sd = _closed_form_scale(fit["motions"], fit["X"][:3, :3], len(G), _refine)
-            how, dof = "least squares on the motions, jackknife over stations", len(G) - 1
+            diag.scale_check = diagnostics.scale_check(s, sd, how="least squares on the motions, jackknife over "
+                                                       "stations", dof=len(G) - 1)
     except HandEyeError as e:
         diag.scale_check = {"scale": None, "consistent": True, "method": f"not determined: {e}"}
         return
-    diag.scale_check = diagnostics.scale_check(s, sd, how=how, dof=dof)
     if not diag.scale_check["consistent"]:
         messages.append(diag.scale_check["message"])
         diag.implausible.append({"check": "scale", "reason": diag.scale_check["message"]})
 
 
 def estimate_X_Z(base_T_gripper, cam_T_target=None, *, X=None, Z=None, setup: str = "eye_in_hand",
-                 method: str = DEFAULT_METHOD, pairing: str = "auto") -> tuple:
+                 method: str = DEFAULT_METHOD, pairing: str = "auto", dof: int = 6, camera_z=None) -> tuple:
     """X and Z for a study of planned or recorded stations (sensitivity, planning).
 
     The given ``X`` and ``Z`` are kept; what is missing comes from the recorded sensor poses
     ``cam_T_target``: with ``X`` given (e.g. from an easy_handeye file) Z is the target placement
     it implies (:func:`target_pose`), with neither both come from :func:`calibrate` (closed form
-    ``method`` on ``pairing``, then refinement; its warnings are emitted as Python warnings).
+    ``method`` on ``pairing``, then refinement; its warnings are emitted as Python warnings;
+    ``dof=4`` with ``camera_z``: ``calibrate(dof=4, camera_z=...)``, a 4-axis robot's data).
 
     Returns
     -------
@@ -556,7 +606,8 @@ def estimate_X_Z(base_T_gripper, cam_T_target=None, *, X=None, Z=None, setup: st
                            "sensor pose per station are needed")
     if X is not None:           # X given: Z is the target placement it implies
         return X, target_pose(G, C, X, setup)[0]
-    cal = calibrate(G, C, setup=setup, method=method, pairing=pairing)
+    cal = calibrate(G, C, setup=setup, method=method, pairing=pairing,
+                    **({"dof": 4, "camera_z": camera_z} if dof == 4 else {}))
     return cal.X, (cal.Z if Z is None else Z)
 
 
