@@ -50,14 +50,14 @@ def rot_about_z(rng):
 #: (setup, noise) -> largest move of X (in its own standard deviations) and largest relative change
 #: of a standard deviation between equivalent frames.  Measured over 30 seed offsets: given noise
 #: 7e-10 sigma and 4e-14; estimated ("auto") noise, eye-in-hand, 1.6e-6 sigma and 6e-7 (the
-#: variance components stop at noise_tol, not at their exact optimum).
-TOLERANCE = {"given": (1e-8, 1e-12), "auto": (2e-5, 1e-5)}
-# Not tested: eye-to-hand with estimated noise.  There the REML components of the robot and the
-# sensor rotation are nearly confounded and the alternation stops at start-dependent points of
-# that ridge: a base-frame change (which changes the closed-form start) moved X by up to 0.19 of
-# its sigma and a sigma by 10 % (30 seed offsets; 5 of 30 over 1e-3 sigma) - a defect of the
-# refinement's noise estimation, reported in issue 13, not of the ML solution (given noise: exact).
-CASES = [("eye_in_hand", "given"), ("eye_to_hand", "given"), ("eye_in_hand", "auto")]
+#: variance components stop at noise_tol, not at their exact optimum).  Eye-to-hand with estimated
+#: noise: the REML components of the robot and the sensor rotation are nearly confounded there
+#: (a flat ridge of the likelihood); the alternation of Fisher scoring used to stop at
+#: start-dependent points of it (a base-frame change moved X by up to 0.19 sigma, 5 of 30 offsets
+#: over 1e-3), the Newton steps of the variance components converge along it: measured at 30
+#: offsets (0-29000) at most 2.3e-4 sigma and 2.5e-5 relative.
+TOLERANCE = {"given": (1e-8, 1e-12), "auto": (2e-5, 1e-5), ("eye_to_hand", "auto"): (1e-3, 2e-4)}
+CASES = [("eye_in_hand", "given"), ("eye_to_hand", "given"), ("eye_in_hand", "auto"), ("eye_to_hand", "auto")]
 
 
 @pytest.mark.parametrize("setup, noise", CASES)
@@ -86,7 +86,7 @@ def test_refined_X_Z_and_covariances_follow_a_change_of_frame(setup, noise, fram
     kw = dict(setup=setup, noise=dict(NOISE) if noise == "given" else "auto")
     a, b = calibrate(G, C, **kw), calibrate(G1, C1, **kw)
     assert a.refined and b.refined
-    move_tol, std_tol = TOLERANCE[noise]
+    move_tol, std_tol = TOLERANCE.get((setup, noise), TOLERANCE[noise])
     for est, ref, cov, cov_ref, L, M in ((b.X, a.X, b.covariance, a.covariance, LX, MX),
                                          (b.Z, a.Z, b.covariance_Z, a.covariance_Z, LZ, MZ)):
         expected = L @ ref @ M
