@@ -588,7 +588,7 @@ class RigStations:
 def rig_stations(rng: np.random.Generator, n: int, *, setup: str = "eye_in_hand", cameras=("cam0", "cam1"),
                  targets=("target",), kinematic_error: bool = True, fov_deg: float = 70.0, miss: float = 0.0,
                  sensor_rot: float = 0.0, sensor_trans: float = 0.0, robot_rot: float = 0.0,
-                 robot_trans: float = 0.0) -> RigStations:
+                 robot_trans: float = 0.0, camera_scale=None, target_scale=None) -> RigStations:
     """``n`` stations of a rig of ``cameras`` seeing ``targets``, recorded by an arm.
 
     The stations are :func:`arm_stations` views of the first camera and target (with the arm's
@@ -600,8 +600,20 @@ def rig_stations(rng: np.random.Generator, n: int, *, setup: str = "eye_in_hand"
     misses it with probability ``miss`` (the first camera never misses the first target).
     PnP-like sensor noise (:func:`add_pnp_noise`'s: optical-axis rotation 3x smaller, depth 5x
     larger) and white robot noise are optional (radians, metres).
+
+    ``camera_scale`` (``{camera: factor}``) and ``target_scale`` (``{target: factor}``, or one
+    factor for every target) multiply the sensor translations of that camera / of every camera
+    seeing that target, as :func:`arm_stations`' ``target_scale`` does for one camera (a camera's
+    focal length or its own target-size setting off; a board printed at 98 % gives 1 / 0.98).
     """
     cams, tgts = tuple(cameras), tuple(targets)
+    cam_scale = {c: 1.0 for c in cams} | dict(camera_scale or {})
+    if isinstance(target_scale, dict):
+        tgt_scale = {t: 1.0 for t in tgts} | target_scale
+    else:
+        tgt_scale = {t: 1.0 if target_scale is None else float(target_scale) for t in tgts}
+    if set(cam_scale) - set(cams) or set(tgt_scale) - set(tgts):
+        raise HandEyeError("rig_stations: camera_scale / target_scale name cameras and targets of the rig")
     st = arm_stations(rng, n, setup=setup, **({} if kinematic_error else
                                               dict(joint_offset_deg=0.0, length_mm=0.0, twist_deg=0.0)))
     X = {cams[0]: st.X}
@@ -631,6 +643,7 @@ def rig_stations(rng: np.random.Generator, n: int, *, setup: str = "eye_in_hand"
             if sensor_rot or sensor_trans:
                 C = perturb(rng, C, [sensor_rot, sensor_rot, sensor_rot / 3.0],
                             [sensor_trans, sensor_trans, 5.0 * sensor_trans], side="left")
+            C[:, :3, 3] *= cam_scale[c] * tgt_scale[t]
             C[~seen] = np.nan
             out[(c, t)] = C
     return RigStations(G, out, X, Z, st.setup, st.base_T_gripper_true)
@@ -680,17 +693,20 @@ def arm_planar_stations(
     length_mm: float = 0.7,
     twist_deg: float = 0.03,
     arm_true: Arm | None = None,
+    X: np.ndarray | None = None,
+    Z: np.ndarray | None = None,
 ) -> ArmStations:
     """``n`` eye-in-hand stations of :func:`planar_stations` with the tool tilted by up to
     ``tilt_deg`` (a 6-axis robot's version of a SCARA's stations), recorded by a 6-axis arm
     (default a UR10e) with kinematic error, as :func:`arm_stations` records its views: inverse
     kinematics on the true arm, the nominal forward kinematics reported.  Poses the arm cannot
-    reach are redrawn."""
+    reach are redrawn.  ``X``, ``Z`` (drawn when not given) let several calls share them."""
     arm = Arm.ur10e() if arm is None else arm
     if arm_true is None:
         arm_true = arm.perturbed(rng, joint_offset_deg=joint_offset_deg, length_mm=length_mm, twist_deg=twist_deg)
-    first = planar_stations(rng, 1, tilt_deg=tilt_deg)
-    X, Z = first.X, first.Z
+    if X is None or Z is None:
+        first = planar_stations(rng, 1, tilt_deg=tilt_deg, X=X, Z=Z)
+        X, Z = first.X, first.Z
     G_parts, q_parts, have = [], [], 0
     for _ in range(50):
         st = planar_stations(rng, 2 * (n - have) + 4, tilt_deg=tilt_deg, X=X, Z=Z)
