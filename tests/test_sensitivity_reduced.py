@@ -130,7 +130,7 @@ def test_combinations_that_make_no_sense_are_refused():
         sensitivity(G, dof=4, **kw)
     # sweeps: noise and stations of the robot's poses only
     sw = sweep("stations", [6, 8], base_T_gripper=st.base_T_gripper, dof=4, X=st.X, Z=st.Z, noise=NOISE, trials=50)
-    assert [r["degenerate"] for r in sw.rows] == [False, False]
+    assert [r["degenerate"] for r in sw.rows] == [False, False] and sw.method == "reduced"
     with pytest.raises(HandEyeError, match="dof=4"):
         sweep("angle", [30.0], dof=4, noise=NOISE, trials=20)
 
@@ -177,14 +177,16 @@ def test_cli_sensitivity_and_plan_evaluate_dof4(tmp_path, capsys):
     assert "--method" in capsys.readouterr().err
     assert cli.main(["sensitivity", *common, "--camera-z", "0.1", "--trials", "20"]) != 0
     assert "--camera-z" in capsys.readouterr().err
-    assert cli.main(["plan", "evaluate", *common, "--dof", "4"]) == 0
+    ev = tmp_path / "ev.json"
+    assert cli.main(["plan", "evaluate", *common, "--dof", "4", "-o", str(ev)]) == 0
     assert "4-axis robot (dof=4)" in capsys.readouterr().out
     # the report renders a 4-DOF study and says what was given
     html, result = tmp_path / "r.html", tmp_path / "result.yaml"
     assert cli.main(["calibrate", "--robot", str(robot), "--sensor", str(sensor), "--setup", "eye-in-hand",
                      "--dof", "4", "--camera-z", repr(float(st.X[2, 3])), "-o", str(result)]) == 0
-    assert cli.main(["report", str(result), "--sensitivity", str(out), "-o", str(html)]) == 0
-    assert "sensitivity-given" in html.read_text()
+    assert cli.main(["report", str(result), "--sensitivity", str(out), "--plan", str(ev), "-o", str(html)]) == 0
+    text = html.read_text()
+    assert "sensitivity-given" in text and "4-axis robot (dof=4, X's z given)" in text
 
 
 def test_reduced_bound_free_robot_is_the_refinement_information_and_the_axis_model_is_lower():

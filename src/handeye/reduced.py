@@ -30,6 +30,13 @@ above the flange from CAD (eye-in-hand), or above the robot base (eye-to-hand)):
 
 The family of exact solutions is ``(Trans(d k_X) X, Trans(d k_Z) Z)`` for every ``d``:
 ``P_i Trans(d k_X) = Trans(d R_Pi k_X) P_i = Trans(d k_Z) P_i``.
+
+When the tool turns about the axis without moving around it (every ``P_i`` a turn about one line
+``L`` of the base frame, plus a motion along it), the rotation of X about the axis is free too:
+``P_i Rot(L', d) = Rot(L, d) P_i`` (``L' = P_i^-1 L``, the same line in the gripper frame), so
+``(Rot(L', d) X, Rot(L, d) Z)`` fit alike.  ``camera_yaw`` then takes that angle from the user as
+the :func:`yaw` of X's rotation (ROS rpy), which :func:`closed_form` imposes, the refinement holds
+to first order (:func:`fixed_directions` with ``X``) and :func:`hold_yaw` restores exactly.
 """
 
 from __future__ import annotations

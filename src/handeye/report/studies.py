@@ -342,8 +342,10 @@ def _evaluation(ev: dict) -> str:
     verdict = "DEGENERATE" if ev.get("degenerate") else "ok" if ev.get("ok") else "weak"
     cls = "bad" if verdict == "DEGENERATE" else "ok" if verdict == "ok" else "warn"
     out = [f"<h3>Evaluation</h3><p id='plan-verdict' class='{cls}'>{escape(verdict)}: "
-           f"{escape(str(ev.get('n_stations', '?')))} stations, {escape(str(ev.get('n_motions', '?')))} motions, "
-           f"method {escape(str(ev.get('method', '?')))}.</p>"]
+           f"{escape(str(ev.get('n_stations', '?')))} stations, "
+           + ("4-axis robot (dof=4, X's z given), " if ev.get("dof") == 4 else
+              f"{escape(str(ev.get('n_motions', '?')))} motions, ")
+           + f"method {escape(str(ev.get('method', '?')))}.</p>"]
     expl = ev.get("explanations") or []
     if expl:
         out.append("<ul id='plan-explanations'>" + "".join(f"<li>{escape(str(e))}</li>" for e in expl) + "</ul>")

@@ -9,6 +9,7 @@ import numpy as np
 from .. import motions, se3
 from ..solve import DEFAULT_METHOD
 from ..errors import DegenerateMotionError, HandEyeError
+from .batch import REDUCED_METHOD
 from .montecarlo import sensitivity
 from .noise import as_noise, NoiseModel
 
@@ -241,5 +242,6 @@ def sweep(
                      "predicted_median_rot_deg": mr, "predicted_median_trans_mm": mt,
                      "std_rot_deg": res.rot_axis_deg.std(0).tolist(), "std_trans_mm": res.trans_axis_mm.std(0).tolist(),
                      "predicted_std_rot_deg": p.std_rot_deg.tolist(), "predicted_std_trans_mm": p.std_trans_mm.tolist()})
-    return Sweep(kind=kind, values=values, rows=rows, method=method, pairing=pairing, trials=int(trials),
+    return Sweep(kind=kind, values=values, rows=rows, method=REDUCED_METHOD if dof == 4 else method,
+                 pairing="none (absolute poses)" if dof == 4 else pairing, trials=int(trials),
                  noise=noise, n_stations=None if kind == "stations" else n_stations)
