@@ -292,7 +292,8 @@ def refine(
             w = np.ones(n) if loss == "linear" else _robust_weights(_quad(r, Pinv), loss)
             ev0 = _evaluate(S0, r, J, w, factored=f0)
             try:
-                steps = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, WJ=ev0["WJ"], H=ev0["H"])
+                newton, fisher = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, WJ=ev0["WJ"],
+                                                           H=ev0["H"], newton=dtheta <= NEAR_OPTIMUM)
             except ValueError:
                 # the scoring step broke down: components driven to their floors made the weights
                 # overflow (the noise model is not identifiable from these stations)
@@ -306,22 +307,21 @@ def refine(
             # Fisher-scoring step, halved geometrically (robust); near it the Newton step, which
             # converges at Newton's rate, and the scoring step when the Newton step does not rise
             l0 = ev0["loglik"]
-            newton, fisher = (np.clip(c, theta / 100.0, theta * 100.0) for c in steps)
             ev = None
-            if dtheta <= NEAR_OPTIMUM:
-                new = newton
+            if newton is not None:
+                new = np.clip(newton, theta / 100.0, theta * 100.0)
                 ev = _evaluate(component_covariance(new, E, Jall), r, J, w)
                 if ev is not None and not ev["loglik"] >= l0 - 1e-9 * abs(l0):
                     ev = None
             if ev is None:
-                new = fisher
+                new = np.clip(fisher(), theta / 100.0, theta * 100.0)
                 for _ in range(20):
                     ev = _evaluate(component_covariance(new, E, Jall), r, J, w)
                     if ev is not None and ev["loglik"] >= l0 - 1e-9 * abs(l0):
                         break
                     ev = None
                     new = np.sqrt(new * theta)
-            del ev0, steps, newton, fisher, S0, f0     # (N, 6, 6) and (N, 6, 12) arrays
+            del ev0, newton, fisher, S0, f0     # (N, 6, 6) and (N, 6, 12) arrays
             if ev is not None:
                 ev.pop("WJ")
             # change relative to the largest component of the same unit (rad^2 or m^2)

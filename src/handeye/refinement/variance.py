@@ -198,7 +198,7 @@ def _reml_step_columns(E, Jall, r, J, P, w, floor, WJ=None, H=None):
     return _scoring_solve(F, E @ np.sum(y * y, 0), floor)
 
 
-def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None):
+def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None, newton=True):
     """One Newton step of the REML equations with the average information (AI-REML: Gilmour,
     Thompson & Cullis 1995, Biometrics 51, eq. (9); Johnson & Thompson 1995), from the columns of
     ``J_all``.
@@ -215,10 +215,11 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     scoring, which at 6-10 stations with nearly confounded components contracts by only about
     0.75 per iteration (40 iterations where this takes 5-8).
 
-    Returns the Newton step and the Fisher-scoring step of :func:`_reml_step_columns` (``g`` from
-    ``W r``, as the refinement took it before the Newton step: the same where the Gauss-Newton
-    step is converged, ``J^T W r = 0``), the fallback when the Newton step does not raise the
-    restricted likelihood."""
+    Returns the Newton step (None with ``newton=False``) and a function of no arguments giving the
+    Fisher-scoring step of :func:`_reml_step_columns` (``g`` from ``W r``, as the refinement took
+    it before the Newton step: the same where the Gauss-Newton step is converged, ``J^T W r = 0``),
+    computed only when asked for (the fallback when the Newton step does not raise the restricted
+    likelihood)."""
     p = J.shape[-1]
     K = E.shape[0]
     Pw = P * w[:, None, None]
@@ -227,15 +228,20 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     if H is None:
         H = J.reshape(-1, p).T @ WJ.reshape(-1, p)
     F, _, Hinv = _reml_terms_columns(E, Jall, J, P, w, WJ=WJ, H=H)
+    Wr = (Pw @ r[:, :, None])[:, :, 0]
+    JW = np.swapaxes(Jall, -1, -2)
+
+    def fisher():                                                           # = _reml_step_columns
+        yw = (JW @ Wr[:, :, None])[:, :, 0]
+        return _scoring_solve(F, E @ np.sum(yw * yw, 0), floor)
+
+    if not newton:
+        return None, fisher
     WJf = WJ.reshape(-1, p)
     b = WJf.T @ r.reshape(-1)
-    Wr = (Pw @ r[:, :, None])[:, :, 0]
     Pir = Wr - (WJ @ (Hinv @ b))                                            # Pi r  (N, 6)
-    JW = np.swapaxes(Jall, -1, -2)
     y = (JW @ Pir[:, :, None])[:, :, 0]                                     # (N, 12)
     g = E @ np.sum(y * y, 0)
-    yw = (JW @ Wr[:, :, None])[:, :, 0]
-    fisher = _scoring_solve(F, E @ np.sum(yw * yw, 0), floor)               # = _reml_step_columns
     V = np.empty((K,) + Pir.shape)                                          # v_k (K, N, 6)
     WV = np.empty_like(V)
     for k in range(K):                  # per component: (N, 12) temporaries, not (K, N, 12)
