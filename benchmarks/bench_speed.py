@@ -251,6 +251,8 @@ def main() -> None:
                      f"noise), `calibrate(G, C)` with the defaults: {cpu:.1f} s CPU, {wall:.1f} s wall, peak memory "
                      f"of the benchmark process {rss:.0f} MB, {lres.n_motions:,} motions for the closed form "
                      f"({lres.pairing} pairing), X error {float(er):.2g} deg / {float(et):.2g} mm.")
+    large_mb = f"{large[2]:.0f}" if large else "(not run)"
+    large_factor = f"{large[1] / 30.0:.0f}" if large else "(not run)"
     md = f"""## Speed against OpenCV (issue 14, `benchmarks/bench_speed.py`){label}
 
 {machine()}.  One BLAS thread (`OPENBLAS_NUM_THREADS=OMP_NUM_THREADS=MKL_NUM_THREADS=1`, set
@@ -300,10 +302,11 @@ average) information near it, with no step along directions the data cannot tell
 (`handeye.refinement.variance._reml_newton_step_columns`); the old scoring alone converged
 linearly, by a factor of only about 0.75 per iteration when components are nearly confounded,
 which is why 10 arm + PnP stations took 42 + 38 iterations (bench_validate's 286-428 ms, wall time
-on the loaded machine) and now take the count above; the optimum is the same (the accuracy,
-coverage and scale-check tables of bench_refine, bench_trust and bench_realdata re-run at small
-trial counts are unchanged).  What is not met, and why: the 20-station rows are call overhead,
-not arithmetic.  `solve_axxb` alone beats its OpenCV namesakes, but `calibrate(refine=False)`
+on the loaded machine) and now take the count above.  The optimum is the same: bench_refine
+and bench_trust (`--quick`, before and after) give identical accuracy, coverage and scale-check
+tables; bench_realdata `--quick` differs in one 8-station trial, where the new iteration stops
+at a higher restricted likelihood than the old one's stopping point.  What is not met, and why:
+the 20-station rows are call overhead, not arithmetic.  `solve_axxb` alone beats its OpenCV namesakes, but `calibrate(refine=False)`
 adds pose validation, Lemma 2 and its noise test, the half-turn check, Z, residuals, the
 outlier-station refit and the scale check's jackknife, some 60 numpy calls of 30-100 us each,
 where 10x OpenCV's TSAI would leave 0.16 ms for all of them; the default `calibrate` runs two
@@ -313,11 +316,13 @@ closed form in C++.  Dropping the scale check's refit (its standard error from t
 with the noise held) was tried and rejected: at 8-20 stations it moved the scale by up to
 0.4 of its standard deviation and changed that deviation by up to 70 %, because freeing the scale
 changes the noise estimate.  Large inputs: per station and iteration the refinement makes a
-few dozen batched products of 6 x 12 matrices, which numpy runs at about 1 GFlop/s here; the
-memory now stays near 5-6 kB per station (one array for the pose-noise Jacobians, the REML
-terms summed in blocks of 16,384 stations, the motion stacks freed before the refinement), but
-1,000,000 stations under 30 s would need each pass about 5 times cheaper again (a compiled
-per-station kernel), which this change does not add.
+few dozen batched products of 6 x 12 matrices, which numpy runs at about 1 GFlop/s here (the
+2 x 6-12 iterations above, each some 10 passes over per-station arrays, and the closed form on
+the 4 N strided motions); the memory now stays near 5-6 kB per station (one array for the
+pose-noise Jacobians, the REML terms summed in blocks of 16,384 stations, the motion stacks
+freed before the refinement), so 1,000,000 stations run in {large_mb} MB, but under 30 s they
+would need the refinement about {large_factor} times cheaper (a compiled per-station kernel),
+which this change does not add.
 
 Run: `PYTHONPATH=src python benchmarks/bench_speed.py --reps {args.reps} --large {args.large}`
 ({time.perf_counter() - t_start:.0f} s).
