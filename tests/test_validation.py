@@ -326,3 +326,46 @@ def test_change_reported(rng):
     one = V.validate(None, mv.base_T_gripper[:1], mv.cam_T_target[:1], model=m)
     assert one.dof_change == 6 and one.statistic_change == pytest.approx(one.statistic, rel=1e-6)
     assert one.p_value == pytest.approx(one.p_all, rel=1e-9)
+
+
+def _scara(rng, n, X=None, Z=None):
+    st = simulate.planar_stations(rng, n, X=X, Z=Z)
+    return simulate.add_pnp_noise(rng, st, sensor_rot=SR, sensor_trans=ST, robot_rot=np.radians(0.02),
+                                  robot_trans=2e-4)
+
+
+def test_reduced_calibrations_are_validated_on_what_they_estimate():
+    """calibrate(dof=4) holds X's position along the robot's axis at the given value: validate,
+    compare and the leave-one-out test work on the 11 estimated directions (the given one has
+    zero variance; compare used to raise LinAlgError on it), keep their level (consistent SCARA
+    data pass; 24 data sets, below 17 passes has p < 1e-4 at a true rate of 0.95), catch a camera
+    moved by 3 mm / 0.3 deg, and never suggest a change along the given direction."""
+    rng = seeded(154)
+    ok, caught, same, moved = [], [], [], []
+    for k in range(24):
+        st = _scara(rng, 10)
+        z = float(st.X[2, 3])
+        cal = _calibrate(st.base_T_gripper, st.cam_T_target, dof=4, camera_z=z)
+        assert cal.cross_validation["test"]["p_value"] >= 0.0
+        m = V.model_of(cal)
+        assert m.basis.shape == (12, 11) and abs(m.cov[5, 5]) < 1e-20 and m.dof == 6 * 10 - 11
+        new = _scara(rng, 8, X=st.X, Z=st.Z)
+        v = V.validate(cal, new.base_T_gripper, new.cam_T_target, model=m, draws=100, seed=k)
+        assert v.dof_change == 11 and abs(v.X_change[5]) < 1e-12
+        ok.append(v.consistent)
+        a, d = rng.normal(size=3), rng.normal(size=2)
+        Xm = se3.make(se3.exp_so3(np.radians(0.3) * a / np.linalg.norm(a)) @ st.X[:3, :3],
+                      st.X[:3, 3] + np.r_[0.003 * d / np.linalg.norm(d), 0.0])
+        mv = _scara(rng, 8, X=Xm, Z=st.Z)
+        caught.append(not V.validate(cal, mv.base_T_gripper, mv.cam_T_target, model=m, draws=100, seed=k).consistent)
+        if k % 2 == 0:
+            again = _scara(rng, 10, X=st.X, Z=st.Z)
+            dr = V.compare(cal, _calibrate(again.base_T_gripper, again.cam_T_target, dof=4, camera_z=z), draws=100,
+                           seed=k)
+            assert dr.blocks["X"]["dof"] == 5 and dr.blocks["X"]["given_directions"]["dof_not_tested"] == 1
+            same.append(not dr.moved)
+            mv2 = _scara(rng, 10, X=Xm, Z=st.Z)
+            moved.append(V.compare(cal, _calibrate(mv2.base_T_gripper, mv2.cam_T_target, dof=4, camera_z=z),
+                                   draws=100, seed=k).moved)
+    assert np.sum(ok) >= 17 and np.sum(same) >= 8                  # 12 pairs: below 8 has p < 1e-4
+    assert np.mean(caught) >= 0.75 and np.mean(moved) >= 0.6

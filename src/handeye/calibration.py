@@ -274,7 +274,8 @@ def calibrate(
 
         extra["cross_validation"] = _validate.cross_validation_of_fit(
             G[inl], C[inl], rf, setup=setup, noise=noise.subset(inl) if noise.given else None,
-            stations=np.flatnonzero(inl))
+            stations=np.flatnonzero(inl),
+            fixed=fit["fixed"](13 if rf.scale_std is not None else 12) if fit.get("fixed") else None)
         if not rf.noise_estimated and noise.given:
             # a given noise is recorded with the result (its 6x6 covariances, when one per pose),
             # so that the result can be validated against new stations (handeye.validation)

@@ -125,6 +125,12 @@ class Model:
     (Kenward-Roger adjusted when the noise was estimated, as the result reports it), ``Hinv``
     the plain inverse information, ``F`` the REML information of the variance components
     ``theta`` (None when the noise was given), ``A`` the derivatives ``-dH/dtheta_k``.
+
+    With values given instead of estimated (``calibrate(dof=4)``: X's position along the robot's
+    axis, and its yaw with ``camera_yaw``; :func:`handeye.reduced.fixed_directions`), ``basis``
+    ``N (p, p')`` spans the estimated directions: the information is that of ``N^T J`` and every
+    covariance ``N (.) N^T`` is zero along the given ones, as the refinement reports it
+    (``J_fit`` holds the reduced Jacobians ``J N``).
     """
 
     X: np.ndarray
@@ -147,6 +153,7 @@ class Model:
     J_fit: np.ndarray | None = None     # (N, 6, p) Jacobians of the calibration's stations
     Mk_fit: np.ndarray | None = None    # (K, N, 6, 6) their variance-component matrices
     theta_sim: np.ndarray | None = None  # the components the simulated null distributions use
+    basis: np.ndarray | None = None     # (p, p') the estimated directions when some are given (dof=4)
     null_cache: dict = field(default_factory=dict, repr=False)   # simulated calibrations by (draws, seed)
 
     @property
@@ -262,13 +269,48 @@ def _as_noise(noise):
     raise UsageError(f"noise must be a handeye.refinement.Noise or a dict of its fields, got {type(noise).__name__}")
 
 
+def _basis(fixed, p: int) -> np.ndarray | None:
+    """Orthonormal basis ``(p, p')`` of the directions not held by ``fixed (m, p)`` (the
+    refinement's construction, :func:`handeye.refinement.refine`), or None."""
+    if fixed is None:
+        return None
+    F = np.atleast_2d(np.asarray(fixed, float))
+    _, sv, Vt = np.linalg.svd(F)
+    return Vt[int(np.sum(sv > 1e-12 * max(sv[0], 1e-300))):].T
+
+
+def _full(m: Model, M: np.ndarray) -> np.ndarray:
+    """``N M N^T`` for matrices ``(..., p', p')`` of the estimated directions (identity without
+    given values)."""
+    N = m.basis
+    return M if N is None else N @ M @ N.T
+
+
+def _fixed_of(cal, p: int):
+    """The directions a calibration held at given values (``calibrate(dof=4)``), or None."""
+    g = getattr(cal, "given", None)
+    if not g:
+        return None
+    from . import reduced
+
+    return reduced.fixed_directions(p, np.asarray(cal.X, float) if g.get("camera_yaw_deg") is not None else None)
+
+
+def _sqrt_psd(S: np.ndarray) -> np.ndarray:
+    """``L (..., q, q)`` with ``L L^T = S`` for symmetric positive semi-definite ``S`` (zero
+    along the directions a given value holds, where a Cholesky factor does not exist)."""
+    lam, U = np.linalg.eigh(0.5 * (S + np.swapaxes(S, -1, -2)))
+    return U * np.sqrt(np.clip(lam, 0.0, None))[..., None, :]
+
+
 def model_from_fit(base_T_gripper, cam_T_target, X, Z, *, setup: str, scale: float = 1.0,
                    estimate_scale: bool = False, kind: str | None = None, theta=None, noise=None,
-                   source: str = "", information_only: bool = False) -> Model:
+                   source: str = "", information_only: bool = False, fixed=None) -> Model:
     """The model of a refinement at ``(X, Z, scale)`` on its stations: information, covariance
     (Kenward-Roger adjusted for an estimated noise, as :func:`handeye.refinement.refine` reports it)
     and the REML information of the variance components ``theta`` of model ``kind`` (or a given
-    ``noise``)."""
+    ``noise``).  ``fixed (m, p)``: directions held at given values, as the refinement's
+    ``fixed`` (:class:`Model`, ``basis``)."""
     from . import refinement as _refine
 
     G = np.asarray(base_T_gripper, float)
@@ -278,6 +320,9 @@ def model_from_fit(base_T_gripper, cam_T_target, X, Z, *, setup: str, scale: flo
               estimate_scale=bool(estimate_scale), kind=kind, theta=None if theta is None else np.asarray(theta, float),
               noise=noise, cov=None, Hinv=None, F=None, A=None, active=None, dof=None, n_fit=n, source=source)
     J, Jg, Js, r = m.jacobians(G, C)
+    N = m.basis = _basis(fixed, m.p)
+    if N is not None:
+        J = J @ N                                     # the estimated directions only
     Mk = m.components(Jg, Js)
     m.J_fit, m.Mk_fit = J, Mk
     S = m.station_cov(Jg, Js, Mk)
@@ -288,17 +333,17 @@ def model_from_fit(base_T_gripper, cam_T_target, X, Z, *, setup: str, scale: flo
     except np.linalg.LinAlgError:
         raise HandEyeError("the calibration's stations do not determine X and Z (singular information)") from None
     Hinv = 0.5 * (Hinv + Hinv.T)
-    m.Hinv, m.cov = Hinv, Hinv
+    m.Hinv = m.cov = _full(m, Hinv)
     if kind is not None:
-        m.dof = 6 * n - m.p
+        m.dof = 6 * n - J.shape[-1]
     if kind is not None and not information_only:
         F, A, _, B = _refine._reml_terms(Mk, J, W, np.ones(n), with_B=True)
         unit_rot = np.array([idx[0] < 3 for _, idx in _refine._COMPONENTS[kind]])
         ref = np.where(unit_rot, m.theta[unit_rot].max(), m.theta[~unit_rot].max() if (~unit_rot).any() else 1.0)
         # a component at the refinement's floor (1e-8 of its kind's initial variance) is not estimated
         active = m.theta > 1e-6 * ref
-        m.F, m.A, m.active = F, A, active
-        m.cov = _refine.kenward_roger(Hinv, A, B, F, active)
+        m.F, m.A, m.active = F, _full(m, A), active
+        m.cov = _full(m, _refine.kenward_roger(Hinv, A, B, F, active))
         m.F_test = F
         m.theta_sim = m.theta
         K = len(m.theta)
@@ -375,16 +420,19 @@ def model_of(calibration, *, noise=None) -> Model:
         # pose-level noise model is estimated from the calibration's own stations at its X, Z
         from . import refinement as _refine
 
-        rf = _refine.refine(G, C, cal.X, cal.Z, setup=cal.setup, estimate_scale=cal.scale is not None, scale0=scale)
+        fixed = _fixed_of(cal, 13 if cal.scale is not None else 12)
+        rf = _refine.refine(G, C, cal.X, cal.Z, setup=cal.setup, estimate_scale=cal.scale is not None, scale0=scale,
+                            fixed=fixed)
         kind, theta = rf.kind, rf.theta
         source = "a pose-level noise model estimated from the calibration's stations"
         return model_from_fit(G, C, rf.X, rf.Z, setup=cal.setup, scale=rf.scale, estimate_scale=cal.scale is not None,
-                              kind=kind, theta=theta, source=source)
+                              kind=kind, theta=theta, source=source, fixed=fixed)
     else:
         raise HandEyeError("the calibration's noise was given, and a result records that it was given, not its "
                          "values: pass the same noise (noise=, its robot and sensor sigmas)")
     return model_from_fit(G, C, cal.X, cal.Z, setup=cal.setup, scale=scale, estimate_scale=cal.scale is not None,
-                          kind=kind, theta=theta, noise=noise, source=source)
+                          kind=kind, theta=theta, noise=noise, source=source,
+                          fixed=_fixed_of(cal, 13 if cal.scale is not None else 12))
 
 
 def _inv_spd(S: np.ndarray, what: str) -> np.ndarray:
@@ -527,7 +575,7 @@ class Validation:
         from .result import norm_bound
 
         C = self.X_change_cov
-        if self.X_change is None or C is None or not np.all(np.isfinite(C)) or np.any(np.diag(C) <= 0):
+        if self.X_change is None or C is None or not np.all(np.isfinite(C)) or np.any(np.diag(C) < 0):
             return None
         d = self.X_change
         return (float(np.degrees(np.linalg.norm(d[:3]))), 1000.0 * float(np.linalg.norm(d[3:])),
@@ -592,8 +640,8 @@ class Validation:
 def _woodbury_parts(Sinv, J, Sigma):
     """``Hn = sum J^T S^-1 J``, ``K = (Sigma^-1 + Hn)^-1`` for ``V = S + J Sigma J^T``."""
     Hn = np.einsum("map,mab,mbq->pq", J, Sinv, J)
-    L = np.linalg.cholesky(Sigma + 1e-300 * np.eye(len(Sigma)))
-    # (Sigma^-1 + Hn)^-1 = L (I + L^T Hn L)^-1 L^T, stable for a nearly singular Sigma
+    L = _sqrt_psd(Sigma)
+    # (Sigma^-1 + Hn)^-1 = L (I + L^T Hn L)^-1 L^T, stable for a singular Sigma (given values)
     inner = np.eye(len(Sigma)) + L.T @ Hn @ L
     K = L @ np.linalg.solve(inner, L.T)
     return Hn, 0.5 * (K + K.T)
@@ -661,11 +709,13 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
     Jk = J[:, :, keep]
     Sig = m.cov[np.ix_(keep, keep)]
     Lz = J[:, :, 6:12] if target_moved else None
+    Dk = _tested_directions(m, keep)
     Hn, K = _woodbury_parts(Sinv, Jk, Sig)
-    Q, T, A_pinv, g, rank = (v[0] for v in _prediction_statistic(r[None], Sinv[None], Jk, Sig[None], Lz))
+    Q, T, A_pinv, g, rank = (v[0] for v in _prediction_statistic(r[None], Sinv[None], Jk, Sig[None], Lz, Dk))
     Q, T = float(Q), float(T)
     dofQ = 6 * M - (6 if target_moved else 0)
     dofT = int(min(rank, dofQ))
+    n_tested = int(Dk.shape[1]) if Dk is not None else int(keep.sum())
     # the change of the calibrated parameters the new stations suggest (r + J delta minimal)
     delta = -A_pinv @ g
     notes = []
@@ -680,6 +730,9 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
         r = r + (Lz @ dz)
         Z_new = _retract(m.Z, dz)
         notes.append("the target was moved: its pose was re-estimated from the new stations and X alone is tested")
+    if m.basis is not None:
+        notes.append("the calibration holds given values (dof=4): T tests changes of what it estimated, and the "
+                     "suggested change of X is zero along the given ones")
     # per-station predicted covariance and Mahalanobis distance
     Vj = S + Jk @ Sig @ np.swapaxes(Jk, -1, -2)
     if target_moved:
@@ -728,7 +781,7 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
                       consistent=bool(p >= level), level=level, stations=list(range(1, M + 1)), notes=notes,
                       target_moved=target_moved, Z_new=Z_new, noise_scale=lam,
                       p_all=pQ, statistic_change=T, dof_change=dofT, p_change=pT, X_change=delta[:6],
-                      X_change_cov=A_pinv[:6, :6])
+                      X_change_cov=A_pinv[:6, :6] if rank >= n_tested else None)
 
 
 def _retract(T, d):
@@ -933,6 +986,8 @@ def _simulated_calibrations(m: Model, draws: int, seed: int) -> tuple[np.ndarray
             live[idx] = change > 1e-4
         _, _, Hinv, d = fit(theta, e)
         theta_out[a:b], d_out[a:b], Hinv_out[a:b] = theta, d, 0.5 * (Hinv + np.swapaxes(Hinv, 1, 2))
+    if m.basis is not None:                                   # the estimated directions -> all p
+        d_out, Hinv_out = d_out @ m.basis.T, _full(m, Hinv_out)
     m.null_cache[key] = (theta_out, d_out, Hinv_out)
     return theta_out, d_out, Hinv_out
 
@@ -943,7 +998,7 @@ def _information_inv(m: Model, theta: np.ndarray) -> np.ndarray:
     W = np.linalg.inv(np.einsum("bk,knij->bnij", theta, m.Mk_fit))
     H = np.einsum("nip,tnij,njq->tpq", J, W, J)
     Hi = np.linalg.inv(H)
-    return 0.5 * (Hi + np.swapaxes(Hi, 1, 2))
+    return _full(m, 0.5 * (Hi + np.swapaxes(Hi, 1, 2)))
 
 
 def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, seed: int):
@@ -967,7 +1022,8 @@ def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, s
     ur = _unit_rot(m.kind)
     tf = _floored(m.theta, ur)[None]
     Sinv = np.linalg.inv(np.einsum("bk,kmij->bmij", tf, Mk))
-    Q, T, _, _, _ = _prediction_statistic(r[None], Sinv, Jk, _information_inv(m, tf)[:, keep][:, :, keep], Lz)
+    Dk = _tested_directions(m, keep)
+    Q, T, _, _, _ = _prediction_statistic(r[None], Sinv, Jk, _information_inv(m, tf)[:, keep][:, :, keep], Lz, Dk)
     Q, T = float(Q[0]), float(T[0])
     th, d, _ = _simulated_calibrations(m, draws, seed)
     th = _floored(th, ur)
@@ -980,7 +1036,8 @@ def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, s
         b = min(draws, a + step)
         rs = np.einsum("map,bp->bma", J, d[a:b]) + np.einsum("mij,bmj->bmi", L, rng.standard_normal((b - a, M, 6)))
         Ss = np.einsum("bk,kmij->bmij", th[a:b], Mk)
-        Qs[a:b], Ts[a:b], _, _, _ = _prediction_statistic(rs, np.linalg.inv(Ss), Jk, Hi[a:b][:, keep][:, :, keep], Lz)
+        Qs[a:b], Ts[a:b], _, _, _ = _prediction_statistic(rs, np.linalg.inv(Ss), Jk, Hi[a:b][:, keep][:, :, keep], Lz,
+                                                          Dk)
     pQ, pT = float(_rank_p(np.array([Q]), Qs)[0]), float(_rank_p(np.array([T]), Ts)[0])
     n = float(draws)                                   # each draw against the other draws
     mins = np.minimum((n - np.searchsorted(np.sort(Qs), Qs, side="left")) / n,
@@ -989,7 +1046,7 @@ def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, s
     return Q, T, pQ, pT, p, draws
 
 
-def _prediction_statistic(r, Sinv, J, Sig, Lz=None):
+def _prediction_statistic(r, Sinv, J, Sig, Lz=None, D=None):
     """The two statistics of new stations, for a batch: ``r (B, M, 6)``, ``Sinv (B, M, 6, 6)``,
     ``J (M, 6, q)``, ``Sig (B, q, q)`` (Woodbury, V never formed); with ``Lz (M, 6, 6)`` both are
     minimized over a re-estimated target pose (the target moved).
@@ -1002,11 +1059,15 @@ def _prediction_statistic(r, Sinv, J, Sig, Lz=None):
     chi-square on ``rank(A)`` degrees of freedom and independent of ``Q - T`` under the model
     (Rao 1973, 4a.3).  A camera moved on its mount shifts the residuals along ``J``, so its whole
     non-centrality lies in ``T``'s few degrees of freedom instead of being spread over ``Q``'s
-    ``6 M``.  ``A^+`` is taken on the diagonally scaled ``A`` (radians and metres mixed).
+    ``6 M``.  ``A^+`` is taken on the diagonally scaled ``A`` (radians and metres mixed).  ``D
+    (q, r)``: T tests the changes ``delta = D u`` only (the estimated directions when values
+    were given; ``A_pinv`` is then ``D (D^T A D)^+ D^T``).  ``Sig`` may be singular (zero along
+    given directions): ``K = (Sig^-1 + Hn)^-1 = L (I + L^T Hn L)^-1 L^T`` with ``L L^T = Sig``.
     """
     SJ = Sinv @ J[None]                                                    # (B, M, 6, q)
     Hn = np.einsum("maq,bmar->bqr", J, SJ)
-    K = np.linalg.inv(np.linalg.inv(Sig) + Hn)
+    L = _sqrt_psd(Sig)
+    K = L @ np.linalg.solve(np.eye(Sig.shape[-1]) + np.swapaxes(L, 1, 2) @ Hn @ L, np.swapaxes(L, 1, 2))
 
     def vinv(Y):                                                           # V^-1 Y, Y (B, M, 6, c)
         SY = Sinv @ Y
@@ -1025,14 +1086,29 @@ def _prediction_statistic(r, Sinv, J, Sig, Lz=None):
         Bz = np.einsum("maq,bmap->bqp", J, U)                              # J^T V^-1 L
         A = A - Bz @ np.linalg.solve(Lam, np.swapaxes(Bz, 1, 2))
         g = g - (Bz @ np.linalg.solve(Lam, bz[..., None]))[..., 0]
+    if D is not None:
+        A, gr = D.T @ A @ D, g @ D
+    else:
+        gr = g
     A = 0.5 * (A + np.swapaxes(A, 1, 2))
     dg = np.sqrt(np.clip(np.diagonal(A, axis1=1, axis2=2), 1e-300, None))
-    A_pinv = np.linalg.pinv(A / (dg[:, :, None] * dg[:, None, :]), rcond=1e-10, hermitian=True)
-    A_pinv = A_pinv / (dg[:, :, None] * dg[:, None, :])
-    T = np.einsum("bp,bpq,bq->b", g, A_pinv, g)
-    ev = np.linalg.eigvalsh(A / (dg[:, :, None] * dg[:, None, :]))
+    An = A / (dg[:, :, None] * dg[:, None, :])
+    A_pinv = np.linalg.pinv(An, rcond=1e-10, hermitian=True) / (dg[:, :, None] * dg[:, None, :])
+    T = np.einsum("bp,bpq,bq->b", gr, A_pinv, gr)
+    ev = np.linalg.eigvalsh(An)
     rank = np.sum(ev > 1e-10 * ev[:, -1:], axis=1)
+    if D is not None:
+        A_pinv = D @ A_pinv @ D.T
     return Q, np.clip(T, 0.0, Q), A_pinv, g, rank
+
+
+def _tested_directions(m: Model, keep: np.ndarray) -> np.ndarray | None:
+    """Orthonormal basis ``(q, r)`` of the estimated directions among the parameters ``keep``
+    (None: all of them; with given values, :class:`Model` ``basis``)."""
+    if m.basis is None:
+        return None
+    U, sv, _ = np.linalg.svd(m.basis[keep], full_matrices=False)
+    return U[:, sv > 1e-10]
 
 
 def _rank_p(stat: np.ndarray, draws: np.ndarray) -> np.ndarray:
@@ -1145,16 +1221,17 @@ def cross_validate(calibration=None, *, model: Model | None = None, base_T_gripp
 
 
 def cross_validation_of_fit(base_T_gripper, cam_T_target, rf, *, setup: str, noise=None, stations=None,
-                            level: float = ALPHA) -> dict:
+                            level: float = ALPHA, fixed=None) -> dict:
     """The ``cross_validation`` section of a calibration from its refinement ``rf`` (a
     :class:`handeye.refinement.Refinement` on the stations given; ``noise`` the given Noise when
-    the noise was given), as plain data; ``stations`` their 0-based indices in the input."""
+    the noise was given), as plain data; ``stations`` their 0-based indices in the input;
+    ``fixed`` the directions the refinement held (``calibrate(dof=4)``)."""
     n = len(base_T_gripper)
     if n > LOO_MAX_STATIONS:
         return {"skipped": f"{n} stations (more than {LOO_MAX_STATIONS}); handeye.robust tests stations at that size"}
     m = model_from_fit(base_T_gripper, cam_T_target, rf.X, rf.Z, setup=setup, scale=rf.scale,
                        estimate_scale=rf.scale_std is not None, kind=rf.kind, theta=rf.theta,
-                       noise=noise if rf.kind is None else None, information_only=True)
+                       noise=noise if rf.kind is None else None, information_only=True, fixed=fixed)
     cv = cross_validate(model=m, base_T_gripper=base_T_gripper, cam_T_target=cam_T_target, level=level)
     if stations is not None:
         cv.stations = [int(i) + 1 for i in stations]
@@ -1217,8 +1294,10 @@ class Drift:
 
     Per transform (``"X"``, ``"Z"``): the rotation angle (deg) and translation length (mm) of
     the difference, its 95 % bounds under "nothing moved", the joint statistic ``Q =
-    d^T (Sigma_old + Sigma_new)^-1 d`` on 6 dof (and rotation / translation alone on 3), the
-    combined effective dof of the two noise estimates and the p-values.
+    d^T (Sigma_old + Sigma_new)^-1 d`` on 6 dof (and rotation / translation alone on 3; fewer
+    when both calibrations hold values given instead of estimated, ``calibrate(dof=4)``: the
+    inverse is taken on the estimated directions), the combined effective dof of the two noise
+    estimates and the p-values.
     """
 
     setup: str
@@ -1251,13 +1330,15 @@ class Drift:
             lines.append(f"{who[key]} {state}: {b['name']} differs by {b['rotation_deg']:.4f} deg and "
                          f"{b['translation_mm']:.3f} mm; the two calibrations' uncertainties allow up to "
                          f"{b['bound_rotation_deg']:.4f} deg / {b['bound_translation_mm']:.3f} mm (95%)")
-            lines.append(f"  test: Q = {b['statistic']:.4g} on 6 dof,{nu} p = {b['p_value']:.3g} "
+            lines.append(f"  test: Q = {b['statistic']:.4g} on {b['dof']} dof,{nu} p = {b['p_value']:.3g} "
                          f"(rotation alone p = {b['p_rotation']:.3g}, translation alone p = {b['p_translation']:.3g}); "
                          f"{_verdict_words(b['p_value'], self.level)}")
             d = b["difference"]
             lines.append(f"  difference in {b['parent_frame']} axes: rotation [deg] "
                          + " ".join(f"{v:.4f}" for v in np.degrees(d[:3]))
                          + ", translation [mm] " + " ".join(f"{v:.3f}" for v in 1000 * np.asarray(d[3:])))
+            if b.get("given_directions"):
+                lines.append(f"  {6 - b['dof']} direction(s) {b['given_directions']['note']}")
         del x
         return "\n".join(lines)
 
@@ -1266,7 +1347,7 @@ def _simulated_errors(m: Model, draws: int, seed: int) -> tuple[np.ndarray, np.n
     """Simulated parameter errors ``(B, p)`` and inverse informations ``(B, p, p)`` of a
     calibration (:func:`_simulated_calibrations`; a given noise: ``N(0, H^-1)``, H fixed)."""
     if m.kind is None:
-        L = np.linalg.cholesky(m.Hinv)
+        L = _sqrt_psd(m.Hinv)
         z = np.random.default_rng([int(seed), 2]).standard_normal((draws, len(L)))
         return z @ L.T, np.broadcast_to(m.Hinv, (draws,) + m.Hinv.shape)
     th, d, _ = _simulated_calibrations(m, draws, seed)
@@ -1282,8 +1363,24 @@ def _statistic_cov(m: Model) -> np.ndarray:
 
 
 def _quad(d, S):
-    """``d^T S^-1 d`` for batches ``d (..., q)``, ``S (..., q, q)``."""
-    return np.einsum("...a,...a->...", d, np.linalg.solve(S, d[..., None])[..., 0])
+    """``d^T S^+ d`` for batches ``d (..., q)``, ``S (..., q, q)`` symmetric positive
+    semi-definite: the inverse on the directions the covariance has (a value given instead of
+    estimated, ``calibrate(dof=4)``, has none), on the diagonally scaled matrix."""
+    return _quad_rank(d, S)[0]
+
+
+def _quad_rank(d, S):
+    """``(d^T S^+ d, rank S)`` (:func:`_quad`)."""
+    S = 0.5 * (S + np.swapaxes(S, -1, -2))
+    dg = np.sqrt(np.diagonal(S, axis1=-2, axis2=-1).clip(0.0, None))
+    live = dg > 1e-150
+    sc = np.where(live, dg, 1.0)
+    Sn = S / (sc[..., :, None] * sc[..., None, :])
+    lam, U = np.linalg.eigh(Sn)
+    keep = lam > 1e-10 * np.max(lam, axis=-1, keepdims=True)
+    u = np.einsum("...ak,...a->...k", U, np.where(live, d / sc, 0.0))
+    q = np.sum(np.where(keep, u ** 2 / np.where(keep, lam, 1.0), 0.0), axis=-1)
+    return q, np.sum(keep, axis=-1)
 
 
 def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: int = 0, models=None) -> Drift:
@@ -1337,11 +1434,20 @@ def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: in
         d = _pose_difference(To, Tn)
         Sig = np.asarray(Co, float) + np.asarray(Cn, float)
         Sig = 0.5 * (Sig + Sig.T)
-        Q = float(d @ np.linalg.solve(Sig, d))
-        Qr = float(d[:3] @ np.linalg.solve(Sig[:3, :3], d[:3]))
-        Qt = float(d[3:] @ np.linalg.solve(Sig[3:, 3:], d[3:]))
+        (Q, k6), (Qr, k3r), (Qt, k3t) = (tuple(map(float, _quad_rank(d[sl], Sig[sl, sl])))
+                                         for sl in (slice(0, 6), slice(0, 3), slice(3, 6)))
+        k6, k3r, k3t = int(k6), int(k3r), int(k3t)
+        if k6 == 0:
+            continue
+        held = None
+        if k6 < 6:
+            # directions both calibrations hold at given values (dof=4): not tested; their
+            # difference is the difference of the given values
+            lam, U = np.linalg.eigh(Sig)
+            null = U[:, lam <= 1e-10 * lam.max()]
+            held = float(np.linalg.norm(null.T @ d))
         nu_o, nu_n = _dof_of(old, key), _dof_of(new, key)
-        w_o = float(np.trace(np.linalg.solve(Sig, Co))) / 6.0
+        w_o = float(np.trace(np.linalg.pinv(Sig, hermitian=True) @ Co)) / k6
         w_n = 1.0 - w_o
         inv = (w_o ** 2 / nu_o if np.isfinite(nu_o) else 0.0) + (w_n ** 2 / nu_n if np.isfinite(nu_n) else 0.0)
         nu = 1.0 / inv if inv > 0 else None
@@ -1362,9 +1468,11 @@ def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: in
                     f"distribution simulated under both calibrations' models, the noise re-estimated in every draw "
                     f"({draws} draws)")
         elif nu is None:
-            p, pr, pt = (float(chi2.sf(Q, 6)), float(chi2.sf(Qr, 3)), float(chi2.sf(Qt, 3)))
+            p, pr, pt = (float(chi2.sf(Q, k6)), float(chi2.sf(Qr, k3r)) if k3r else 1.0,
+                         float(chi2.sf(Qt, k3t)) if k3t else 1.0)
         else:
-            p, pr, pt = (float(fdist.sf(Q / 6, 6, nu)), float(fdist.sf(Qr / 3, 3, nu)), float(fdist.sf(Qt / 3, 3, nu)))
+            p, pr, pt = (float(fdist.sf(Q / k6, k6, nu)), float(fdist.sf(Qr / k3r, k3r, nu)) if k3r else 1.0,
+                         float(fdist.sf(Qt / k3t, k3t, nu)) if k3t else 1.0)
         parent, child = FRAMES[old.setup][key]
         blocks[key] = {
             "name": f"{parent}_T_{child}", "parent_frame": parent,
@@ -1374,12 +1482,17 @@ def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: in
             "translation_mm": float(1000.0 * np.linalg.norm(d[3:])),
             "bound_rotation_deg": float(np.degrees(norm_bound(Sig[:3, :3], 0.95, nu))),
             "bound_translation_mm": float(1000.0 * norm_bound(Sig[3:, 3:], 0.95, nu)),
-            "statistic": Q, "statistic_rotation": Qr, "statistic_translation": Qt, "dof": 6,
+            "statistic": Q, "statistic_rotation": Qr, "statistic_translation": Qt, "dof": k6,
             "dof_noise": None if nu is None else float(nu),
             "p_value": p, "p_rotation": pr, "p_translation": pt,
             "test": test, "reference": "simulated" if sims is not None else ("chi2" if nu is None else "F"),
             "draws": int(draws) if sims is not None else None,
             "consistent": bool(p >= level), "verdict": _verdict_words(p, level)}
+        if held is not None:
+            blocks[key]["given_directions"] = {
+                "dof_not_tested": 6 - k6,
+                "note": "held at given values by both calibrations (dof=4): not estimated, so not tested; "
+                        f"the given values differ by {held:.6g} (rad or m) along them"}
     return Drift(setup=old.setup, blocks=blocks, level=level)
 
 
