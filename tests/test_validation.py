@@ -369,3 +369,18 @@ def test_reduced_calibrations_are_validated_on_what_they_estimate():
                                    draws=100, seed=k).moved)
     assert np.sum(ok) >= 17 and np.sum(same) >= 8                  # 12 pairs: below 8 has p < 1e-4
     assert np.mean(caught) >= 0.75 and np.mean(moved) >= 0.6
+
+
+def test_model_without_pose_noise_is_at_the_calibrations_own_X(rng):
+    """A calibration without a pose-level noise model (from images): the noise is estimated from
+    its stations, but the model - what validate and compare test - is at the calibration's own X
+    and Z, not at the pose-level refit's."""
+    import dataclasses
+
+    st = _data(rng, 10)
+    cal = _calibrate(st.base_T_gripper, st.cam_T_target)
+    X = se3.make(se3.rot([0, 0, 1], 1e-3) @ cal.X[:3, :3], cal.X[:3, 3] + 1e-4)   # not the pose-level optimum
+    img = dataclasses.replace(cal, X=X, noise={})
+    m = V.model_of(img)
+    assert np.array_equal(m.X, X) and np.array_equal(m.Z, cal.Z)
+    assert "estimated from the calibration's stations" in m.source

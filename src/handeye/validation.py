@@ -425,7 +425,9 @@ def model_of(calibration, *, noise=None) -> Model:
                             fixed=fixed)
         kind, theta = rf.kind, rf.theta
         source = "a pose-level noise model estimated from the calibration's stations"
-        return model_from_fit(G, C, rf.X, rf.Z, setup=cal.setup, scale=rf.scale, estimate_scale=cal.scale is not None,
+        # the model at the calibration's own X and Z (what is validated), with the noise the
+        # pose-level refit estimated
+        return model_from_fit(G, C, cal.X, cal.Z, setup=cal.setup, scale=scale, estimate_scale=cal.scale is not None,
                               kind=kind, theta=theta, source=source, fixed=fixed)
     else:
         raise HandEyeError("the calibration's noise was given, and a result records that it was given, not its "
