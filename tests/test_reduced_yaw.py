@@ -172,3 +172,27 @@ def test_sensitivity_with_the_yaw_given_matches_its_first_order_prediction():
     np.testing.assert_allclose(res.rot_axis_deg.std(0)[:2], p.std_rot_deg[:2], rtol=0.10)
     np.testing.assert_allclose(res.trans_axis_mm.std(0)[:2], p.std_trans_mm[:2], rtol=0.10)
     assert "yaw of X's rotation" in res.summary() and res.given["camera_yaw_deg"] == pytest.approx(np.degrees(_yaw(st.X)))
+
+
+def test_cli_sensitivity_with_the_yaw_from_recorded_data(tmp_path, capsys):
+    """handeye sensitivity --dof 4 --camera-z --camera-yaw on recorded stations turning in place: X
+    from calibrate(dof=4) with both values, the study with both held; the yaw refused without --dof 4
+    and by plan evaluate (which takes no yaw)."""
+    rng = seeded(80)
+    st = simulate.add_noise(rng, _in_place(rng, 8, "eye_in_hand"), **NOISE)
+    rows = lambda T: "\n".join(",".join(f"{v:.12g}" for v in r) for r in T.reshape(-1, 16)) + "\n"  # noqa: E731
+    robot, sensor, out = tmp_path / "r.csv", tmp_path / "s.csv", tmp_path / "sens.json"
+    robot.write_text(rows(st.base_T_gripper))
+    sensor.write_text(rows(st.cam_T_target))
+    y = float(np.degrees(_yaw(st.X)))
+    base = ["--robot", str(robot), "--sensor", str(sensor), "--setup", "eye-in-hand"]
+    args = base + ["--dof", "4", "--camera-z", repr(float(st.X[2, 3])), "--camera-yaw", repr(y)]
+    assert cli.main(["sensitivity", *args, "--trials", "200", "--no-influence", "-o", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["given"]["camera_yaw_deg"] == pytest.approx(y) and d["given"]["assumed_yaw_deg"] == pytest.approx(y)
+    assert "yaw of X's rotation" in capsys.readouterr().out
+    assert cli.main(["sensitivity", *base, "--camera-yaw", "3", "--trials", "20"]) != 0
+    assert "--camera-yaw goes with --dof 4" in capsys.readouterr().err
+    with pytest.raises(SystemExit):                 # an option plan evaluate does not have
+        cli.main(["plan", "evaluate", *args])
+    assert "--camera-yaw" in capsys.readouterr().err

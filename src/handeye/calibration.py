@@ -574,14 +574,15 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
 
 
 def estimate_X_Z(base_T_gripper, cam_T_target=None, *, X=None, Z=None, setup: str = "eye_in_hand",
-                 method: str = DEFAULT_METHOD, pairing: str = "auto", dof: int = 6, camera_z=None) -> tuple:
+                 method: str = DEFAULT_METHOD, pairing: str = "auto", dof: int = 6, camera_z=None,
+                 camera_yaw=None) -> tuple:
     """X and Z for a study of planned or recorded stations (sensitivity, planning).
 
     The given ``X`` and ``Z`` are kept; what is missing comes from the recorded sensor poses
     ``cam_T_target``: with ``X`` given (e.g. from an easy_handeye file) Z is the target placement
     it implies (:func:`target_pose`), with neither both come from :func:`calibrate` (closed form
     ``method`` on ``pairing``, then refinement; its warnings are emitted as Python warnings;
-    ``dof=4`` with ``camera_z``: ``calibrate(dof=4, camera_z=...)``, a 4-axis robot's data).
+    ``dof=4`` with ``camera_z`` (and ``camera_yaw``): ``calibrate(dof=4, ...)``, a 4-axis robot's data).
 
     Returns
     -------
@@ -601,7 +602,7 @@ def estimate_X_Z(base_T_gripper, cam_T_target=None, *, X=None, Z=None, setup: st
     if X is not None:           # X given: Z is the target placement it implies
         return X, target_pose(G, C, X, setup)[0]
     cal = calibrate(G, C, setup=setup, method=method, pairing=pairing,
-                    **({"dof": 4, "camera_z": camera_z} if dof == 4 else {}))
+                    **({"dof": 4, "camera_z": camera_z, "camera_yaw": camera_yaw} if dof == 4 else {}))
     return cal.X, (cal.Z if Z is None else Z)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 
 from ..errors import HandEyeError, UsageError
@@ -72,5 +73,7 @@ def _geometry(args):
         warnings.simplefilter("ignore")
         X, Z = estimate_X_Z(robot, sensor, X=X, Z=Z, setup=args.setup.replace("-", "_"),
                             method="zhuang_roth" if dof == 4 else args.method,
-                            pairing="auto" if dof == 4 else args.pairing, dof=dof, camera_z=camera_z)
+                            pairing="auto" if dof == 4 else args.pairing, dof=dof, camera_z=camera_z,
+                            camera_yaw=None if getattr(args, "camera_yaw", None) is None else
+                            math.radians(args.camera_yaw))
     return robot, sensor, X, Z

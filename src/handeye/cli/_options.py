@@ -198,8 +198,8 @@ def _noise(args):
                             sensor_trans_mm=sig(args.sensor_trans, "--sensor-trans")).check_sampling("the noise model")
 
 
-def _add_reduced_study_args(p, dof: bool = True) -> None:
-    """--dof / --camera-z of the study commands (sensitivity, plan evaluate, plan next)."""
+def _add_reduced_study_args(p, dof: bool = True, yaw: bool = False) -> None:
+    """--dof / --camera-z (/ --camera-yaw) of the study commands (sensitivity, plan evaluate, plan next)."""
     if dof:
         p.add_argument("--dof", type=int, default=6, choices=[6, 4],
                        help="4: a robot that turns the tool about one axis only (SCARA, palletizer): the 4-DOF solver, "
@@ -207,19 +207,32 @@ def _add_reduced_study_args(p, dof: bool = True) -> None:
     p.add_argument("--camera-z", type=float, default=None, metavar="METRES",
                    help="with --dof 4: the given z of X's translation in X's parent frame (default: the assumed X's); "
                         "needed when X is estimated from --sensor")
+    if yaw:
+        p.add_argument("--camera-yaw", type=float, default=None, metavar="DEG",
+                       help="with --dof 4, stations where the tool turns in place: the given yaw of X's rotation "
+                            "(ROS rpy), degrees")
 
 
 def _reduced_study(args) -> dict:
     """The library's dof / camera_z keywords of a study command; refuses options that do not apply."""
     if args.camera_z is not None and args.dof != 4:
         raise UsageError("--camera-z goes with --dof 4 (a 6-axis robot's data determine X completely)")
+    if getattr(args, "camera_yaw", None) is not None and args.dof != 4:
+        raise UsageError("--camera-yaw goes with --dof 4 (a 6-axis robot's data determine X completely)")
     if args.dof != 4:
         return {}
     for flag, value, default in (("--method", args.method, "zhuang_roth"), ("--pairing", args.pairing, "auto")):
         if value != default:
             raise UsageError(f"{flag} {value} does not apply with --dof 4: the 4-DOF closed form solves the absolute "
                              "poses (the 6-DOF motion solvers cannot solve a 4-axis robot's data)")
-    return {"dof": 4, "camera_z": args.camera_z}
+    out = {"dof": 4, "camera_z": args.camera_z}
+    if getattr(args, "camera_yaw", None) is not None:
+        import math
+
+        if not math.isfinite(args.camera_yaw) or abs(args.camera_yaw) > 360.0:
+            raise UsageError(f"--camera-yaw takes degrees in -360..360, got {args.camera_yaw}")
+        out["camera_yaw"] = math.radians(args.camera_yaw)
+    return out
 
 
 def _add_geometry_args(p, robot_help: str) -> None:

@@ -15,7 +15,7 @@ def _add_sensitivity(p) -> None:
                     "and a first-order prediction.  Optional sweeps show the error versus noise level, "
                     "number of stations, motion angle, angle between axes, and camera-target distance.")
     _add_geometry_args(p, "robot poses base_T_gripper (recorded or planned)")
-    _add_reduced_study_args(p)
+    _add_reduced_study_args(p, yaw=True)
     p.add_argument("--trials", type=int, default=1000, help="Monte Carlo trials (default 1000)")
     p.add_argument("--seed", type=_seed, default=0, help="random seed (default 0); the same seed gives the same result")
     p.add_argument("--no-influence", action="store_true", help="skip the leave-one-out influence")

@@ -157,6 +157,7 @@ def sweep(
     progress: bool | None = None,
     dof: int = 6,
     camera_z: float | None = None,
+    camera_yaw: float | None = None,
 ) -> Sweep:
     """Error of X versus one parameter, by Monte Carlo and first-order prediction.
 
@@ -180,7 +181,7 @@ def sweep(
         Default ``"reference"`` for the orbit sweeps, ``"auto"`` otherwise.
     angle_deg, distance, n_stations
         The fixed parameters of the orbit sweeps.
-    dof, camera_z
+    dof, camera_z, camera_yaw
         As in :func:`sensitivity`; ``dof=4`` sweeps the noise or the station count of the given
         4-axis robot poses ``base_T_gripper`` (the orbit sweeps rotate about spread axes).
     """
@@ -197,7 +198,8 @@ def sweep(
         raise HandEyeError(f"a {kind} sweep with dof=4 needs the 4-axis robot's poses (base_T_gripper) and is one of "
                            "noise, stations: the other sweeps rotate the tool about spread axes, which a 4-axis robot "
                            "cannot")
-    reduced = {"dof": 4, "camera_z": camera_z} if dof == 4 else ({} if dof == 6 else {"dof": dof})
+    reduced = ({"dof": 4, "camera_z": camera_z, "camera_yaw": camera_yaw} if dof == 4 else
+               {"dof": dof, "camera_z": camera_z, "camera_yaw": camera_yaw})
     pairing = pairing or ("reference" if orbit else "auto")
     M = n_stations - 1
     if kind == "stations":
