@@ -335,35 +335,14 @@ def _reduced_options(dof, camera_z, estimate_scale, camera_yaw=None) -> dict | N
     from . import reduced
     from .errors import OptionError
 
-    if isinstance(dof, bool) or dof not in reduced.DOFS:
-        raise OptionError(f"dof must be one of {reduced.DOFS} (6: the full problem; 4: a robot that turns the tool "
-                          f"about one axis only, e.g. a SCARA), got {dof!r}")
-    if dof == 6:
-        if camera_z is not None or camera_yaw is not None:
-            raise OptionError(f"{'camera_z' if camera_z is not None else 'camera_yaw'} applies only with dof=4 (a 6-axis "
-                              "robot's data determine X completely)")
+    opts = reduced.check_options(dof, camera_z, camera_yaw, camera_z_why="which no data of a robot turning about one "
+                                 "axis determine (from CAD or a touch measurement)")
+    if opts is None:
         return None
-    yaw = None
-    if camera_yaw is not None:
-        try:
-            yaw = float(camera_yaw)
-        except (TypeError, ValueError):
-            raise OptionError(f"camera_yaw must be a number of radians, got {camera_yaw!r}") from None
-        if not np.isfinite(yaw) or abs(yaw) > 2 * np.pi:
-            raise OptionError(f"camera_yaw must be a finite angle in radians (|yaw| <= 2 pi), got {camera_yaw!r}")
-    if camera_z is None:
-        raise OptionError("dof=4 needs camera_z: the z coordinate (metres) of X's translation in X's parent frame, "
-                          "which no data of a robot turning about one axis determine (from CAD or a touch measurement)")
-    try:
-        z = float(camera_z)
-    except (TypeError, ValueError):
-        raise OptionError(f"camera_z must be a number of metres, got {camera_z!r}") from None
-    if not np.isfinite(z) or abs(z) > 100.0:
-        raise OptionError(f"camera_z must be a finite number of metres (|z| <= 100), got {camera_z!r}")
     if estimate_scale:
         raise OptionError("estimate_scale is not available with dof=4: the 4-DOF closed form that starts the "
                           "refinement assumes metric sensor translations (the default scale check still runs)")
-    return {"dof": 4, "camera_z": z, "camera_yaw": yaw}
+    return opts
 
 
 def _reduced_start(Gi, Ci, setup, pairing, reference, opts):

@@ -61,6 +61,43 @@ MAX_AXIS_TILT_DEG = 60.0
 MAX_PHI_STD_DEG = 5.0
 
 
+def check_options(dof, camera_z=None, camera_yaw=None, *, camera_z_why: str | None = None) -> dict | None:
+    """Check the reduced-model options of :func:`handeye.calibrate` and :func:`handeye.sensitivity`:
+    ``None`` for the full problem (``dof=6``), else ``{"dof": 4, "camera_z": metres or None,
+    "camera_yaw": radians or None}``.  ``camera_z_why``: why ``camera_z`` is required (``None``:
+    it may be omitted, the caller takes it from elsewhere)."""
+    from .errors import OptionError
+
+    if isinstance(dof, bool) or dof not in DOFS:
+        raise OptionError(f"dof must be one of {DOFS} (6: the full problem; 4: a robot that turns the tool "
+                          f"about one axis only, e.g. a SCARA), got {dof!r}")
+    if dof == 6:
+        if camera_z is not None or camera_yaw is not None:
+            raise OptionError(f"{'camera_z' if camera_z is not None else 'camera_yaw'} applies only with dof=4 (a 6-axis "
+                              "robot's data determine X completely)")
+        return None
+    yaw = None
+    if camera_yaw is not None:
+        try:
+            yaw = float(camera_yaw)
+        except (TypeError, ValueError):
+            raise OptionError(f"camera_yaw must be a number of radians, got {camera_yaw!r}") from None
+        if not np.isfinite(yaw) or abs(yaw) > 2 * np.pi:
+            raise OptionError(f"camera_yaw must be a finite angle in radians (|yaw| <= 2 pi), got {camera_yaw!r}")
+    z = None
+    if camera_z is None and camera_z_why is not None:
+        raise OptionError(f"dof=4 needs camera_z: the z coordinate (metres) of X's translation in X's parent frame, "
+                          f"{camera_z_why}")
+    if camera_z is not None:
+        try:
+            z = float(camera_z)
+        except (TypeError, ValueError):
+            raise OptionError(f"camera_z must be a number of metres, got {camera_z!r}") from None
+        if not np.isfinite(z) or abs(z) > 100.0:
+            raise OptionError(f"camera_z must be a finite number of metres (|z| <= 100), got {camera_z!r}")
+    return {"dof": 4, "camera_z": z, "camera_yaw": yaw}
+
+
 def _rotation_undetermined(phi_std_deg: float) -> DegenerateMotionError:
     how = ("the translations do not fix that rotation at all" if not np.isfinite(phi_std_deg) else
            f"the translations fix that rotation only to {phi_std_deg:.3g} deg, 1 sigma")

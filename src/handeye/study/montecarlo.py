@@ -131,38 +131,18 @@ def sensitivity(
 
 
 def _study_dof(dof, camera_z, method, pairing, X, camera_yaw=None) -> int:
-    """Check the 4-DOF options of :func:`sensitivity`; the dof."""
-    if isinstance(dof, bool) or dof not in (4, 6):
-        raise OptionError(f"dof must be 6 (the full problem) or 4 (a robot that turns the tool about one axis only, "
-                          f"e.g. a SCARA), got {dof!r}")
-    if dof == 6:
-        if camera_z is not None or camera_yaw is not None:
-            raise OptionError(f"{'camera_z' if camera_z is not None else 'camera_yaw'} applies only with dof=4 (a "
-                              "6-axis robot's data determine X completely)")
+    """Check the 4-DOF options of :func:`sensitivity` (:func:`handeye.reduced.check_options`); the dof."""
+    from .. import reduced
+
+    if reduced.check_options(dof, camera_z, camera_yaw, camera_z_why=None if X is not None else (
+            "which the data do not determine (X is estimated from the recorded data)")) is None:
         return 6
-    if camera_yaw is not None:
-        try:
-            ok = np.isfinite(float(camera_yaw)) and abs(float(camera_yaw)) <= 2 * np.pi
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise OptionError(f"camera_yaw must be a finite angle in radians (|yaw| <= 2 pi), got {camera_yaw!r}")
     if method not in (DEFAULT_METHOD, REDUCED_METHOD):
         raise OptionError(f"method={method!r} does not apply with dof=4: the 6-DOF motion solvers cannot solve a "
                           "4-axis robot's data (Lemma 2 fails); the study runs the 4-DOF closed form")
     if pairing != "auto":
         raise OptionError(f"pairing={pairing!r} does not apply with dof=4: the 4-DOF closed form solves the absolute "
                           "poses (no motions are paired)")
-    if camera_z is None and X is None:
-        raise OptionError("dof=4 with X estimated from recorded data needs camera_z: the z coordinate (metres) of "
-                          "X's translation in X's parent frame, which the data do not determine")
-    if camera_z is not None:
-        try:
-            z = float(camera_z)
-        except (TypeError, ValueError):
-            raise OptionError(f"camera_z must be a number of metres, got {camera_z!r}") from None
-        if not np.isfinite(z) or abs(z) > 100.0:
-            raise OptionError(f"camera_z must be a finite number of metres (|z| <= 100), got {camera_z!r}")
     return 4
 
 
