@@ -238,6 +238,10 @@ class RigCalibration:
     scale_check: list = field(default_factory=list)
     #: The joint covariance including the scales (``estimate_scale``), for derived dof.
     covariance_full: np.ndarray | None = field(default=None, repr=False)
+    #: ``robust=True``: the observations rejected, ``{"camera", "target", "station", "kind",
+    #: "reason", "source"}`` (``station`` 0-based into the robot poses; ``observations`` holds the
+    #: kept ones), else None.
+    rejected: list | None = None
     _derived: dict = field(default_factory=dict, repr=False)
 
     def _index(self, name: str) -> tuple[str, int]:
@@ -336,6 +340,10 @@ class RigCalibration:
         lines += ["  " + s for s in noise_lines(self.noise, self.noise_estimated, self.n_stations)]
         if not self.noise_estimated:
             lines.append("  noise: given")
+        if self.rejected is not None:
+            lines.append(f"  robust: {len(self.rejected)} observation(s) rejected")
+            lines += [f"    camera {r['camera']}" + (f" (target {r['target']})" if len(self.targets) > 1 else "")
+                      + f", station {r['station'] + 1}: {r['reason']}" for r in self.rejected]
         lines += [f"  warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
@@ -403,7 +411,8 @@ def _camera_component(name: str, cameras: tuple) -> str:
 
 def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", cameras=None, noise="auto",
                   per_camera_noise: bool = False, method: str | None = None, orthonormalize: bool = False,
-                  parent_frame: str | None = None, estimate_scale: bool = False) -> RigCalibration:
+                  parent_frame: str | None = None, estimate_scale: bool = False, robust: bool = False,
+                  seed: int = 0) -> RigCalibration:
     """Calibrate several cameras (and targets) recorded at the same robot stations, jointly.
 
     Parameters
@@ -435,6 +444,16 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
         target) pair with the rest (``result.scale``, :meth:`RigCalibration.scale_of`).  Without it
         the scale check runs for every pair (``result.scale_check``): a scale that differs from 1
         beyond its uncertainty and by more than 1 % makes the result implausible, as for one camera.
+    robust : bool
+        Reject outlier observations first, camera by camera and target by target, with the
+        single-camera robust mode (:func:`handeye.calibrate` ``robust=True``, :mod:`handeye.robust`:
+        RANSAC over stations, then every station judged against a fit and a noise level from the
+        others at a family-wise level of 0.1 %); the joint calibration then uses the observations
+        kept.  ``result.rejected`` names each rejected observation and why (flipped target,
+        mispaired, inconsistent).  A pair seen at fewer than :data:`handeye.robust.MIN_STATIONS`
+        stations is kept whole (too few to tell outliers from inliers), with a warning.
+    seed : int
+        Seed of the robust mode's sampling.
 
     Raises
     ------
@@ -455,9 +474,15 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
     if not isinstance(method, str) or method not in solvers.names(kind="axzb"):
         raise OptionError(f"method: unknown AX = ZB closed form {method!r}; known: "
                           f"{', '.join(solvers.names(kind='axzb'))}")
-    for name_, v in (("per_camera_noise", per_camera_noise), ("estimate_scale", estimate_scale)):
+    for name_, v in (("per_camera_noise", per_camera_noise), ("estimate_scale", estimate_scale),
+                     ("robust", robust)):
         if not isinstance(v, (bool, np.bool_)):
             raise OptionError(f"{name_} must be True or False, got {v!r}")
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise OptionError(f"seed must be a non-negative integer, got {seed!r}")
+    if not robust and seed != 0:
+        raise OptionError(f"seed={seed!r} seeds the sampling of the robust mode and does not apply without "
+                          "robust=True: drop seed, or pass robust=True")
     if parent_frame is not None:
         _name(parent_frame, "parent_frame")
     noise = as_noise(noise)
@@ -473,9 +498,13 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
     used[obs.station] = True
     if not used.any():
         raise HandEyeError("no camera saw any target")
+    notes, rejected = [], None
+    if robust:
+        obs, rejected, rnotes = _robust_observations(G, obs, setup, noise, int(seed))
+        notes += rnotes
     P = motions.robot_poses(G, setup)
     K, T = len(obs.cameras), len(obs.targets)
-    X0, notes = np.zeros((K, 4, 4)), []
+    X0 = np.zeros((K, 4, 4))
     main = np.zeros(K, int)
     for k in range(K):
         X0[k], _, main[k], nk = _closed_form(P, obs, k, method)
@@ -525,8 +554,44 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
         initial={"X": {c: X0[k] for k, c in enumerate(obs.cameras)}, "Z": {t: Z0[j] for j, t in enumerate(obs.targets)}},
         converged=rf.converged, n_iterations=rf.n_iterations, warnings=list(dict.fromkeys(notes)),
         parent_frame=parent_frame, dof_terms=rf.dof_terms, implausible=implausible,
-        scale=scale, scale_std=scale_std, scale_dof=scale_dof, scale_check=checks,
+        scale=scale, scale_std=scale_std, scale_dof=scale_dof, scale_check=checks, rejected=rejected,
         covariance_full=rf.covariance if estimate_scale else None)
+
+
+def _robust_observations(G, obs: Observations, setup, noise, seed) -> tuple:
+    """The single-camera robust mode on every (camera, target) pair's stations
+    (:func:`handeye.calibrate` with ``robust=True``: :func:`handeye.robust.select` and
+    :func:`handeye.robust.explain`): the observations it keeps, the rejected ones with their
+    reasons, and warnings."""
+    from . import robust as _robust
+    from .calibration import calibrate
+
+    keep = np.ones(len(obs.station), bool)
+    rejected, notes = [], []
+    for k, cam in enumerate(obs.cameras):
+        for t, tgt in enumerate(obs.targets):
+            o = np.flatnonzero((obs.camera == k) & (obs.target == t))
+            if len(o) == 0:
+                continue
+            if len(o) < _robust.MIN_STATIONS:
+                notes.append(f"robust: camera {cam!r} sees target {tgt!r} at {len(o)} stations, fewer than the "
+                             f"{_robust.MIN_STATIONS} needed to tell outliers from inliers: all kept")
+                continue
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    cal = calibrate(G[obs.station[o]], obs.cam_T_target[o], setup=setup, robust=True, seed=seed,
+                                    noise=noise)
+                except HandEyeError as e:
+                    e.args = (f"robust mode, camera {cam!r} (target {tgt!r}, {len(o)} stations): {e}",)
+                    raise
+            bad = ~np.asarray(cal.inliers, bool)
+            keep[o[bad]] = False
+            for r in cal.rejected or []:
+                i = o[int(r["station"])]
+                rejected.append({"camera": cam, "target": tgt, "station": int(obs.station[i]), "kind": r["kind"],
+                                 "reason": r["reason"], "source": obs.where(int(i))})
+    return obs.select(keep), rejected, notes
 
 
 def _initial_Z(G, obs: Observations, X0, C, setup) -> np.ndarray:

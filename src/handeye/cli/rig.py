@@ -71,7 +71,7 @@ def _rig_inputs(args) -> dict | None:
 
 
 #: Flags of 'handeye calibrate' that a rig does not take (what they do has no rig form yet).
-_NOT_FOR_RIGS = (("--bag", "bag"), ("--sync", "sync"), ("--robust", "robust"), ("--no-refine", "no_refine"),
+_NOT_FOR_RIGS = (("--bag", "bag"), ("--sync", "sync"), ("--no-refine", "no_refine"),
                  ("--dof", "dof"), ("--camera-z", "camera_z"),
                  ("--report", "report"), ("--camera-frame", "camera_frame"), ("--child-frame", "child_frame"),
                  ("--overlays", "overlays"), ("--refine-intrinsics", "refine_intrinsics"),
@@ -86,7 +86,7 @@ def _run_calibrate_rig(args, rig: dict) -> int:
 
     stray = [flag for flag, attr in _NOT_FOR_RIGS if getattr(args, attr, None) not in (None, False, [])]
     stray += [flag for flag, attr, default in (("--loss", "loss", "linear"), ("--pairing", "pairing", "auto"),
-                                               ("--method", "method", "zhuang_roth"), ("--seed", "seed", 0))
+                                               ("--method", "method", "zhuang_roth"))
               if getattr(args, attr, default) != default]
     if "sensors" in rig and args.target:
         stray.append("--target")
@@ -123,7 +123,8 @@ def _run_calibrate_rig(args, rig: dict) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")     # warnings are part of the result and printed below
         result = calibrate_rig(G, Observations(**fields), setup=setup, noise=noise, parent_frame=args.parent_frame,
-                               estimate_scale=bool(getattr(args, "estimate_scale", False)))
+                               estimate_scale=bool(getattr(args, "estimate_scale", False)),
+                               robust=bool(getattr(args, "robust", False)), seed=getattr(args, "seed", 0) or 0)
     from ..io.rig import rig_result_dict
     from ._outputs import _gate_exports, _implausible_exit
 

@@ -103,6 +103,11 @@ def rig_result_dict(result, *, inputs: dict | None = None) -> dict:
             1).tolist() if len(obs.station) else []},
         "samples": {"layout": POSE_LAYOUT, "base_T_gripper": _rows7(result.base_T_gripper)},
     }
+    if getattr(result, "rejected", None) is not None:
+        data["robust"] = {"n_rejected": len(result.rejected),
+                          "rejected": [{"camera": r["camera"], "target": r["target"], "station": int(r["station"]),
+                                        "kind": r["kind"], "reason": r["reason"], "source": str(r["source"])}
+                                       for r in result.rejected]}
     if getattr(result, "scale", None):
         data["scales"] = [{"camera": c, "target": t, "scale": float(v), "std": float(result.scale_std[(c, t)]),
                            "meaning": "this camera's translations of this target times scale are metric"}
@@ -225,6 +230,19 @@ def _check(data) -> dict:
                     _num(c[key], f"{f}.{key}", lo=0.0)
             if not isinstance(c.get("consistent", True), bool):
                 raise _Bad(f"{f}.consistent", "expected true or false")
+    if "robust" in data:
+        rb = _map(data["robust"], "robust")
+        rej = _need(rb, "rejected", "robust")
+        if not isinstance(rej, list) or len(rej) > 10_000_000:
+            raise _Bad("robust.rejected", "expected a list")
+        for k, r in enumerate(rej):
+            f = f"robust.rejected[{k}]"
+            r = _map(r, f)
+            _int(_need(r, "station", f), f"{f}.station", lo=0)
+            if r["station"] >= n:
+                raise _Bad(f"{f}.station", f"{r['station']} is not a station index in [0, {n})")
+            for key in ("camera", "target", "kind", "reason", "source"):
+                _str(_need(r, key, f), f"{f}.{key}", max_len=10_000)
     if "scales" in data:
         sc = data["scales"]
         if not isinstance(sc, list) or len(sc) > MAX_NAMES * MAX_NAMES:
