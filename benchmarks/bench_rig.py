@@ -244,7 +244,7 @@ def main() -> None:
     se = 100 * np.sqrt(0.95 * 0.05 / max(arms, 1))
     text = f"""## Camera rigs: joint calibration against separate ones
 
-`python benchmarks/bench_rig.py --arms {arms}` ({machine()}; {total:.0f} s).  Three cameras
+`python benchmarks/bench_rig.py --arms {arms} --scale-arms {scale_arms}` ({machine()}; {total:.0f} s).  Three cameras
 6-15 cm apart on one wrist (eye-in-hand) or beside each other in the cell (eye-to-hand), one
 board; per simulated arm a UR10e-like robot with kinematic error (`simulate.rig_stations` on
 `simulate.arm_stations`: joint offsets 0.05 deg, link lengths 0.7 mm, twists 0.03 deg - 1-4 mm
