@@ -87,8 +87,8 @@ def test_cli_rig_errors_name_file_line_and_camera(tmp_path, capsys, monkeypatch)
                        "right=few.csv", "--setup", "eye-in-hand")
     assert code == 1 and "camera 'right'" in err and "Traceback" not in err
     code, _, err = run(capsys, "calibrate", "--robot", "robot.csv", "--sensor", "left=left.csv", "--sensor",
-                       "right=right.csv", "--setup", "eye-in-hand", "--robust")
-    assert code == 2 and "--robust" in err
+                       "right=right.csv", "--setup", "eye-in-hand", "--no-refine")
+    assert code == 2 and "--no-refine" in err        # (--robust and --estimate-scale now apply to rigs)
     code, _, err = run(capsys, "calibrate", "--robot", "robot.csv", "--sensor", "left=left.csv", "--sensor",
                        "bad name=right.csv", "--setup", "eye-in-hand")
     assert code in (1, 2) and "ROS frame name" in err
