@@ -274,7 +274,8 @@ def calibrate(
 
         extra["cross_validation"] = _validate.cross_validation_of_fit(
             G[inl], C[inl], rf, setup=setup, noise=noise.subset(inl) if noise.given else None,
-            stations=np.flatnonzero(inl))
+            stations=np.flatnonzero(inl),
+            fixed=fit["fixed"](13 if rf.scale_std is not None else 12) if fit.get("fixed") else None)
         if not rf.noise_estimated and noise.given:
             # a given noise is recorded with the result (its 6x6 covariances, when one per pose),
             # so that the result can be validated against new stations (handeye.validation)
@@ -448,12 +449,18 @@ def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, l
         if not diag.degeneracy["determined"]:
             raise diagnostics.degenerate_error(diag.degeneracy)
     rf = None
+    n_motions = len(m)
+    # the motions are kept for the closed-form scale check and its jackknife (the refined fit
+    # needs them only with few stations); freed before the refinement otherwise: with many
+    # stations their explicit (strided) stacks are a large part of the memory
+    keep = m if not refine or len(Gi) < SCALE_JACKKNIFE_BELOW else None
+    del m, Zi, rvec, Cs
     if refine:
         sub = noise.subset(inl)
         rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss,
                             estimate_scale=estimate_scale, scale0=s)
         X, Z, s = rf.X, rf.Z, rf.scale
-    return {"X": X, "Z": Z, "scale": s, "rf": rf, "diag": diag, "n_motions": len(m), "motions": m,
+    return {"X": X, "Z": Z, "scale": s, "rf": rf, "diag": diag, "n_motions": n_motions, "motions": keep,
             "warnings": list(dict.fromkeys(diag.warnings))}
 
 
