@@ -72,7 +72,7 @@ def _rig_inputs(args) -> dict | None:
 
 #: Flags of 'handeye calibrate' that a rig does not take (what they do has no rig form yet).
 _NOT_FOR_RIGS = (("--bag", "bag"), ("--sync", "sync"), ("--no-refine", "no_refine"),
-                 ("--dof", "dof"), ("--camera-z", "camera_z"),
+                 ("--dof", "dof"), ("--camera-z", "camera_z"), ("--camera-yaw", "camera_yaw"),
                  ("--report", "report"), ("--camera-frame", "camera_frame"), ("--child-frame", "child_frame"),
                  ("--overlays", "overlays"), ("--refine-intrinsics", "refine_intrinsics"),
                  ("--refine-offset", "refine_offset"), ("--offset", "offset"))
