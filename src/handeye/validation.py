@@ -269,16 +269,6 @@ def _as_noise(noise):
     raise UsageError(f"noise must be a handeye.refinement.Noise or a dict of its fields, got {type(noise).__name__}")
 
 
-def _basis(fixed, p: int) -> np.ndarray | None:
-    """Orthonormal basis ``(p, p')`` of the directions not held by ``fixed (m, p)`` (the
-    refinement's construction, :func:`handeye.refinement.refine`), or None."""
-    if fixed is None:
-        return None
-    F = np.atleast_2d(np.asarray(fixed, float))
-    _, sv, Vt = np.linalg.svd(F)
-    return Vt[int(np.sum(sv > 1e-12 * max(sv[0], 1e-300))):].T
-
-
 def _full(m: Model, M: np.ndarray) -> np.ndarray:
     """``N M N^T`` for matrices ``(..., p', p')`` of the estimated directions (identity without
     given values)."""
@@ -320,7 +310,9 @@ def model_from_fit(base_T_gripper, cam_T_target, X, Z, *, setup: str, scale: flo
               estimate_scale=bool(estimate_scale), kind=kind, theta=None if theta is None else np.asarray(theta, float),
               noise=noise, cov=None, Hinv=None, F=None, A=None, active=None, dof=None, n_fit=n, source=source)
     J, Jg, Js, r = m.jacobians(G, C)
-    N = m.basis = _basis(fixed, m.p)
+    from .refinement.solver import fixed_basis
+
+    N = m.basis = fixed_basis(fixed, m.p)
     if N is not None:
         J = J @ N                                     # the estimated directions only
     Mk = m.components(Jg, Js)

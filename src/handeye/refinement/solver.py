@@ -68,6 +68,18 @@ def _newton_step(H: np.ndarray, g: np.ndarray, *, singular: str | None = None) -
     return -np.linalg.solve(Hn, g / d) / d
 
 
+def fixed_basis(fixed, p: int) -> np.ndarray | None:
+    """Orthonormal basis ``N (p, p')`` of the parameter directions ``delta`` with ``fixed @ delta
+    = 0`` (the refinement's ``fixed``: values held instead of estimated), or None."""
+    if fixed is None:
+        return None
+    Fx = np.atleast_2d(np.asarray(fixed, dtype=float))
+    if Fx.ndim != 2 or Fx.shape[1] != p or not np.all(np.isfinite(Fx)):
+        raise HandEyeError(f"fixed must be a finite (m, {p}) array of tangent directions, got shape {Fx.shape}")
+    _, sv, Vt = np.linalg.svd(Fx)
+    return Vt[int(np.sum(sv > 1e-12 * max(sv[0], 1e-300))):].T
+
+
 def _robust_weights(d2: np.ndarray, loss: str) -> np.ndarray:
     if loss == "linear":
         return np.ones_like(d2)
@@ -205,15 +217,9 @@ def refine(
         raise DegenerateMotionError(f"refinement needs at least 3 stations, got {n}", "too_few_motions")
     P = robot_poses(G, setup)
     X, Z, s = np.array(X0, float), np.array(Z0, float), float(scale0)
-    basis = None
-    if fixed is not None:
-        Fx = np.atleast_2d(np.asarray(fixed, dtype=float))
-        if Fx.ndim != 2 or Fx.shape[1] != p or not np.all(np.isfinite(Fx)):
-            raise HandEyeError(f"fixed must be a finite (m, {p}) array of tangent directions, got shape {Fx.shape}")
-        _, sv, Vt = np.linalg.svd(Fx)
-        rank = int(np.sum(sv > 1e-12 * max(sv[0], 1e-300)))
-        basis = Vt[rank:].T                                          # (p, p - rank)
-        p -= rank
+    basis = fixed_basis(fixed, p)
+    if basis is not None:
+        p = basis.shape[1]
     dof = 6 * n - p
 
     noise = as_noise(noise)
