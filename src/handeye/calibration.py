@@ -274,7 +274,8 @@ def calibrate(
 
         extra["cross_validation"] = _validate.cross_validation_of_fit(
             G[inl], C[inl], rf, setup=setup, noise=noise.subset(inl) if noise.given else None,
-            stations=np.flatnonzero(inl))
+            stations=np.flatnonzero(inl),
+            fixed=fit["fixed"](13 if rf.scale_std is not None else 12) if fit.get("fixed") else None)
         if not rf.noise_estimated and noise.given:
             # a given noise is recorded with the result (its 6x6 covariances, when one per pose),
             # so that the result can be validated against new stations (handeye.validation)
@@ -334,35 +335,14 @@ def _reduced_options(dof, camera_z, estimate_scale, camera_yaw=None) -> dict | N
     from . import reduced
     from .errors import OptionError
 
-    if isinstance(dof, bool) or dof not in reduced.DOFS:
-        raise OptionError(f"dof must be one of {reduced.DOFS} (6: the full problem; 4: a robot that turns the tool "
-                          f"about one axis only, e.g. a SCARA), got {dof!r}")
-    if dof == 6:
-        if camera_z is not None or camera_yaw is not None:
-            raise OptionError(f"{'camera_z' if camera_z is not None else 'camera_yaw'} applies only with dof=4 (a 6-axis "
-                              "robot's data determine X completely)")
+    opts = reduced.check_options(dof, camera_z, camera_yaw, camera_z_why="which no data of a robot turning about one "
+                                 "axis determine (from CAD or a touch measurement)")
+    if opts is None:
         return None
-    yaw = None
-    if camera_yaw is not None:
-        try:
-            yaw = float(camera_yaw)
-        except (TypeError, ValueError):
-            raise OptionError(f"camera_yaw must be a number of radians, got {camera_yaw!r}") from None
-        if not np.isfinite(yaw) or abs(yaw) > 2 * np.pi:
-            raise OptionError(f"camera_yaw must be a finite angle in radians (|yaw| <= 2 pi), got {camera_yaw!r}")
-    if camera_z is None:
-        raise OptionError("dof=4 needs camera_z: the z coordinate (metres) of X's translation in X's parent frame, "
-                          "which no data of a robot turning about one axis determine (from CAD or a touch measurement)")
-    try:
-        z = float(camera_z)
-    except (TypeError, ValueError):
-        raise OptionError(f"camera_z must be a number of metres, got {camera_z!r}") from None
-    if not np.isfinite(z) or abs(z) > 100.0:
-        raise OptionError(f"camera_z must be a finite number of metres (|z| <= 100), got {camera_z!r}")
     if estimate_scale:
         raise OptionError("estimate_scale is not available with dof=4: the 4-DOF closed form that starts the "
                           "refinement assumes metric sensor translations (the default scale check still runs)")
-    return {"dof": 4, "camera_z": z, "camera_yaw": yaw}
+    return opts
 
 
 def _reduced_start(Gi, Ci, setup, pairing, reference, opts):
@@ -580,14 +560,15 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
 
 
 def estimate_X_Z(base_T_gripper, cam_T_target=None, *, X=None, Z=None, setup: str = "eye_in_hand",
-                 method: str = DEFAULT_METHOD, pairing: str = "auto", dof: int = 6, camera_z=None) -> tuple:
+                 method: str = DEFAULT_METHOD, pairing: str = "auto", dof: int = 6, camera_z=None,
+                 camera_yaw=None) -> tuple:
     """X and Z for a study of planned or recorded stations (sensitivity, planning).
 
     The given ``X`` and ``Z`` are kept; what is missing comes from the recorded sensor poses
     ``cam_T_target``: with ``X`` given (e.g. from an easy_handeye file) Z is the target placement
     it implies (:func:`target_pose`), with neither both come from :func:`calibrate` (closed form
     ``method`` on ``pairing``, then refinement; its warnings are emitted as Python warnings;
-    ``dof=4`` with ``camera_z``: ``calibrate(dof=4, camera_z=...)``, a 4-axis robot's data).
+    ``dof=4`` with ``camera_z`` (and ``camera_yaw``): ``calibrate(dof=4, ...)``, a 4-axis robot's data).
 
     Returns
     -------
@@ -607,7 +588,7 @@ def estimate_X_Z(base_T_gripper, cam_T_target=None, *, X=None, Z=None, setup: st
     if X is not None:           # X given: Z is the target placement it implies
         return X, target_pose(G, C, X, setup)[0]
     cal = calibrate(G, C, setup=setup, method=method, pairing=pairing,
-                    **({"dof": 4, "camera_z": camera_z} if dof == 4 else {}))
+                    **({"dof": 4, "camera_z": camera_z, "camera_yaw": camera_yaw} if dof == 4 else {}))
     return cal.X, (cal.Z if Z is None else Z)
 
 
