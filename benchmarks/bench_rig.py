@@ -75,6 +75,21 @@ REF_NOISE = handeye.Noise(robot_rot=np.radians(0.05), robot_trans=2e-3, sensor_r
                           sensor_trans=(2e-4, 2e-4, 1e-3))
 
 
+def arm_recordings(rng, setup, arms):
+    """Per simulated arm: its rig stations, the reference calibration on its REF_STATIONS first
+    stations, and per station count of STATIONS the next stations ``(n, G, stacks)``."""
+    for _ in range(arms):
+        rs = simulate.rig_stations(rng, REF_STATIONS + sum(STATIONS), setup=setup, cameras=CAMS, miss=MISS, **PNP)
+        cut = slice(0, REF_STATIONS)
+        ref = quiet(handeye.calibrate_rig, rs.base_T_gripper[cut], {k: v[cut] for k, v in rs.cam_T_target.items()},
+                    setup=setup, noise=REF_NOISE)
+        recordings, start = [], REF_STATIONS
+        for n in STATIONS:
+            cut, start = slice(start, start + n), start + n
+            recordings.append((n, rs.base_T_gripper[cut], {k: v[cut] for k, v in rs.cam_T_target.items()}))
+        yield rs, ref, recordings
+
+
 def run(setup, arms, seed):
     """Per station count: errors against the reference and coverage against the reference and the
     physical truth, of the joint, separate and OpenCV calibrations of ``arms`` simulated rigs."""
@@ -85,15 +100,8 @@ def run(setup, arms, seed):
              for n in STATIONS}
     refused = {n: 0 for n in STATIONS}
     t0 = time.perf_counter()
-    for _ in range(arms):
-        rs = simulate.rig_stations(rng, REF_STATIONS + sum(STATIONS), setup=setup, cameras=CAMS, miss=MISS, **PNP)
-        cut = slice(0, REF_STATIONS)
-        ref = quiet(handeye.calibrate_rig, rs.base_T_gripper[cut], {k: v[cut] for k, v in rs.cam_T_target.items()},
-                    setup=setup, noise=REF_NOISE)
-        start = REF_STATIONS
-        for n in STATIONS:
-            cut, start = slice(start, start + n), start + n
-            G, stacks = rs.base_T_gripper[cut], {k: v[cut] for k, v in rs.cam_T_target.items()}
+    for rs, ref, recordings in arm_recordings(rng, setup, arms):
+        for n, G, stacks in recordings:
             try:
                 joint = quiet(handeye.calibrate_rig, G, stacks, setup=setup)
                 sep, cv = {}, {}
@@ -155,15 +163,8 @@ def run_scale(setup, arms, seed):
            for n in STATIONS for lab, _, _ in SCALES}
     refused = 0
     t0 = time.perf_counter()
-    for _ in range(arms):
-        rs = simulate.rig_stations(rng, REF_STATIONS + sum(STATIONS), setup=setup, cameras=CAMS, miss=MISS, **PNP)
-        cut = slice(0, REF_STATIONS)
-        ref = quiet(handeye.calibrate_rig, rs.base_T_gripper[cut], {k: v[cut] for k, v in rs.cam_T_target.items()},
-                    setup=setup, noise=REF_NOISE)
-        start = REF_STATIONS
-        for n in STATIONS:
-            cut, start = slice(start, start + n), start + n
-            G, stacks = rs.base_T_gripper[cut], {k: v[cut] for k, v in rs.cam_T_target.items()}
+    for rs, ref, recordings in arm_recordings(rng, setup, arms):
+        for n, G, stacks in recordings:
             for lab, fb, fa in SCALES:
                 o = out[(n, lab)]
                 data = scaled(stacks, fb, fa)

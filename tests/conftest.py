@@ -16,6 +16,7 @@ with a literal seed.
 from __future__ import annotations
 
 import os
+import warnings
 
 import numpy as np
 import pytest
@@ -37,3 +38,16 @@ def shifted(seed: int) -> int:
 def rng(request) -> np.random.Generator:
     """A generator seeded from the test's name and the run's seed offset."""
     return np.random.default_rng([SEED_OFFSET, sum(map(ord, request.node.name))])
+
+
+#: The rig tests' PnP-like camera noise, white robot noise (no kinematic error) and cameras.
+RIG_PNP = dict(sensor_rot=float(np.radians(0.05)), sensor_trans=2e-4)
+RIG_WHITE = dict(kinematic_error=False, robot_rot=float(np.radians(0.03)), robot_trans=3e-4, **RIG_PNP)
+RIG_CAMS = ("a", "b", "c")
+
+
+def quiet(fn, *a, **k):
+    """``fn(*a, **k)`` with its warnings silenced (tests that judge results, not warnings)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fn(*a, **k)

@@ -4,11 +4,10 @@ single-camera check (same model, same thresholds) once per camera and target it 
 from __future__ import annotations
 
 import copy
-import warnings
 
 import numpy as np
 import pytest
-from conftest import seeded
+from conftest import RIG_CAMS, RIG_PNP, RIG_WHITE, quiet, seeded
 
 import handeye
 from handeye import simulate
@@ -17,15 +16,7 @@ from handeye.errors import InputFileError, OptionError
 from handeye.io.rig import check_rig_result, read_rig_result, rig_result_dict
 from handeye.rig import calibrate_rig
 
-PNP = dict(sensor_rot=float(np.radians(0.05)), sensor_trans=2e-4)
-WHITE = dict(kinematic_error=False, robot_rot=float(np.radians(0.03)), robot_trans=3e-4, **PNP)
-CAMS = ("a", "b", "c")
-
-
-def quiet(fn, *a, **k):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return fn(*a, **k)
+PNP, WHITE, CAMS = RIG_PNP, RIG_WHITE, RIG_CAMS
 
 
 def checks(rig) -> dict:
