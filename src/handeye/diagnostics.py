@@ -184,11 +184,11 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
     obs = np.sqrt(max(np.linalg.eigvalsh(2.0 * np.eye(3) - (S + S.T) / M)[0], 0.0))
     diag = MotionDiagnostics(
         n_motions=int(M), n_rotating=int(rotating.sum()),
-        angle_min_deg=float(np.degrees(ta.min())), angle_median_deg=float(np.degrees(np.median(ta))),
+        angle_min_deg=float(np.degrees(ta.min())), angle_median_deg=float(np.degrees(median(ta))),
         angle_max_deg=float(np.degrees(ta.max())), axis_spread_deg=float(np.degrees(spread)),
         max_axis_angle_deg=float(max_axis_angle),
         dominant_axis=axis.tolist(),
-        angle_mismatch_median_deg=float(np.degrees(np.median(mismatch))),
+        angle_mismatch_median_deg=float(np.degrees(median(mismatch))),
         angle_mismatch_max_deg=float(np.degrees(mismatch.max())),
         translation_observability=float(obs),
     )
@@ -253,13 +253,20 @@ def _off_axis(R: np.ndarray, side: str, q: np.ndarray | None = None) -> tuple[fl
     ``sigma^2 chi^2(2 N - 4)`` (2 N off-axis coordinates less 2 for the mean and 2 for the axis).
     ``q``: the stations' quaternions (scalar last), when already computed (the matrices are then
     not converted again).
-    """
-    from scipy.spatial.transform import Rotation
 
-    r = Rotation.from_matrix(R) if q is None else Rotation.from_quat(q)
-    mean_inv = r.mean().inv()
-    v = (mean_inv * r if side == "right" else r * mean_inv).as_quat()[:, :3]
-    lam, vec = np.linalg.eigh(v.T @ v)
+    Everything follows from the 4 x 4 moment ``M = sum q_i q_i^T`` (sign-free): the chordal mean
+    ``m`` is its top eigenvector (``Rotation.mean``), and the vector parts of ``m^* q_i`` (right)
+    or ``q_i m^*`` (left) are ``L q_i`` for a fixed 3 x 4 ``L``, so their scatter is ``L M L^T``.
+    """
+    q = se3.quat_from_matrix(R) if q is None else np.asarray(q, dtype=float)
+    M = q.T @ q
+    m = np.linalg.eigh(M)[1][:, -1]
+    mv, mw = m[:3], m[3]
+    # vec(m^* q) = (mw I - [mv]x) qv - qw mv;  vec(q m^*) = (mw I + [mv]x) qv - qw mv
+    L = np.empty((3, 4))
+    L[:, :3] = mw * np.eye(3) + (-1.0 if side == "right" else 1.0) * se3.skew(mv)
+    L[:, 3] = -mv
+    lam, vec = np.linalg.eigh(L @ M @ L.T)
     return 4.0 * float(max(lam[0], 0.0) + max(lam[1], 0.0)), vec[:, -1]
 
 
@@ -407,6 +414,10 @@ def in_view_fraction(cam_T_target: np.ndarray) -> float:
     return float(np.mean(cosang >= np.cos(np.radians(VIEW_HALF_ANGLE_DEG))))
 
 
+#: Odd random weights of the row hash of :func:`duplicate_stations` (fixed: drawn once).
+_HASH_WEIGHTS = np.random.default_rng(12345).integers(1, 2**62, size=24, dtype=np.int64) | 1
+
+
 def duplicate_stations(G: np.ndarray, C: np.ndarray, tol: float = DUPLICATE_TOL) -> np.ndarray:
     """Stations that repeat an earlier one: ``(K, 2)`` index pairs ``(repeat, first)``.
 
@@ -416,7 +427,7 @@ def duplicate_stations(G: np.ndarray, C: np.ndarray, tol: float = DUPLICATE_TOL)
     n = len(G)
     keys = np.round(np.concatenate([G[:, :3, :].reshape(n, 12), C[:, :3, :].reshape(n, 12)], axis=1) / tol)
     keys = np.clip(keys, -2.0**62, 2.0**62).astype(np.int64)
-    weights = np.random.default_rng(12345).integers(1, 2**62, size=24, dtype=np.int64) | 1
+    weights = _HASH_WEIGHTS
     with np.errstate(over="ignore"):
         h = (keys * weights).sum(axis=1)                  # wraps around: a hash of the row
     order = np.argsort(h, kind="stable")
@@ -430,6 +441,56 @@ def duplicate_stations(G: np.ndarray, C: np.ndarray, tol: float = DUPLICATE_TOL)
     return out[np.argsort(out[:, 0], kind="stable")]
 
 
+def median(x) -> float:
+    """``np.median`` of a 1-D array, the same number (the middle of the sorted values, or the mean of
+    the two middle ones), without ``np.median``'s per-call overhead (about 20 us: the diagnostics
+    take a dozen medians of tens of values per calibration)."""
+    s = np.sort(np.asarray(x, dtype=float).ravel())
+    k = len(s) // 2
+    if not len(s):
+        return float("nan")
+    return float(s[k]) if len(s) % 2 else float((s[k - 1] + s[k]) / 2.0)
+
+
+def _nearest_rotation3(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation to one 3x3 matrix, ``U diag(1, 1, det(U V^T)) V^T`` (as
+    :func:`handeye.se3.nearest_rotation`, without its batch handling: called in a loop of 9)."""
+    U, _, Vt = np.linalg.svd(M)
+    R = U @ Vt
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0:
+        U[:, 2] = -U[:, 2]
+        R = U @ Vt
+    return R
+
+
+def _leave_one_out(J: np.ndarray | None, r: np.ndarray, P: np.ndarray | None = None) -> np.ndarray:
+    """Norms of the leave-one-out residuals ``(I - H_ii)^+ r_i`` of a linear least squares with
+    per-station Jacobian blocks ``J`` ``(N, 3, p)`` and residuals ``r`` ``(N, 3)``, for every station
+    at once (the PRESS identity: deleting station i changes the fit by a rank-3 downdate, so its
+    prediction error is ``(I - H_ii)^-1 r_i`` with ``H_ii = J_i (J^T J)^+ J_i^T``; Cook & Weisberg
+    1982, Sec. 2.2; tested against the N explicit refits in tests/test_diagnostics.py).
+
+    ``P``: ``(J^T J)^+`` when already computed.  Beyond :data:`LOO_MAX_STATIONS` stations (whose
+    leverages are negligible) the residuals' norms.  ``(I - H_ii)`` is inverted directly where it is
+    well conditioned (every station of a determined fit) and by the pseudo-inverse otherwise (a
+    station with leverage 1 in some direction).
+    """
+    if J is None or len(r) > LOO_MAX_STATIONS:
+        return np.sqrt(np.einsum("ni,ni->n", r, r))
+    if P is None:
+        P = np.linalg.pinv(np.einsum("nki,nkj->ij", J, J))
+    H = J @ P @ np.swapaxes(J, -1, -2)                                   # (N, 3, 3)
+    I_H = np.eye(3) - H
+    # |det| >= 1e-6 bounds the condition number (eigenvalues of I - H_ii lie in [0, 1]), so the
+    # direct solve equals the pseudo-inverse to ~1e-10
+    if (np.abs(se3._det3(I_H)) >= 1e-6).all():
+        e = np.linalg.solve(I_H, r[..., None])[..., 0]
+    else:
+        e = np.einsum("nij,nj->ni", np.linalg.pinv(I_H), r)
+    return np.sqrt(np.einsum("ni,ni->n", e, e))
+
+
 def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int = 4):
     """Unweighted least-squares X and Z of ``Gs_i X C_i = Z`` with leave-one-out residuals.
 
@@ -437,43 +498,34 @@ def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int 
     against ``t_Z``, linear in ``(t_X, t_Z)``.  Near the solution both residuals are linear in the
     parameters (rotation: ``omega_i + R_Ci^T a - b`` for ``R_X Exp(a)``, ``R_Z Exp(b)``), so the
     leave-one-out residuals follow exactly from the hat matrix, ``(I - H_ii)^-1 r_i`` (the PRESS
-    identity of linear least squares), for every station at once.
+    identity of linear least squares, :func:`_leave_one_out`), for every station at once.
 
     Returns X, Z, and the leave-one-out residuals (rotation deg, translation mm) per station
     (beyond :data:`LOO_MAX_STATIONS` stations, whose leverages are negligible, the residuals).
     """
     RG, RC = Gs[:, :3, :3], C[:, :3, :3]
+    n = len(RG)
     # sum_i RG_i RX RC_i = K vec(RX) and sum_i RG_i^T RZ RC_i^T = K^T vec(RZ) (row-major vec,
     # K = sum_i RG_i (x) RC_i^T): every iteration costs a 9x9 product, not N matrix products
     K = np.einsum("nij,nlk->ikjl", RG, RC).reshape(9, 9)
-
-    def project(M):
-        U, _, Vt = np.linalg.svd(M.reshape(3, 3))
-        return U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-
     RX = X[:3, :3]
     for _ in range(iterations):
-        RZ = project(K @ RX.ravel())
-        RX = project(K.T @ RZ.ravel())
-    RZ = project(K @ RX.ravel())
-    eye = np.broadcast_to(np.eye(3), RG.shape)
+        RZ = _nearest_rotation3((K @ RX.ravel()).reshape(3, 3))
+        RX = _nearest_rotation3((K.T @ RZ.ravel()).reshape(3, 3))
+    RZ = _nearest_rotation3((K @ RX.ravel()).reshape(3, 3))
     RGX = RG @ RX
     omega = se3.log_so3(RZ.T @ RGX @ RC)
-    # Jacobians (N, 3, 6): rotation [R_C^T, -I], translation [R_G, -I]
+    # Jacobians (N, 3, 6): rotation [R_C^T, -I], translation [R_G, -I]; their normal matrices
+    # from station sums: [[N I, -S^T], [-S, N I]] with S = sum R_C^T (rotation), sum R_G (translation)
+    eye = np.broadcast_to(np.eye(3), RG.shape)
     Jt = np.concatenate([RG, -eye], axis=2)
     c = np.einsum("nij,nj->ni", RGX, C[:, :3, 3]) + Gs[:, :3, 3]
     theta = -np.linalg.lstsq(np.einsum("nki,nkj->ij", Jt, Jt), np.einsum("nki,nk->i", Jt, c), rcond=None)[0]
-    e = np.einsum("nij,j->ni", Jt, theta) + c
-
-    def loo(J, r):
-        if len(r) > LOO_MAX_STATIONS:
-            return np.linalg.norm(r, axis=-1)
-        H = J @ np.linalg.pinv(np.einsum("nki,nkj->ij", J, J)) @ np.swapaxes(J, -1, -2)   # (N, 3, 3)
-        return np.linalg.norm(np.einsum("nij,nj->ni", np.linalg.pinv(np.eye(3) - H), r), axis=-1)
-
-    rot = np.degrees(loo(None if len(omega) > LOO_MAX_STATIONS else
-                         np.concatenate([np.swapaxes(RC, -1, -2), -eye], axis=2), omega))
-    trans = 1e3 * loo(Jt, e)
+    e = Jt @ theta + c
+    small = n <= LOO_MAX_STATIONS
+    rot = np.degrees(_leave_one_out(np.concatenate([np.swapaxes(RC, -1, -2), -eye], axis=2) if small else None,
+                                    omega))
+    trans = 1e3 * _leave_one_out(Jt, e)
     return se3.make(RX, theta[:3]), se3.make(RZ, theta[3:]), rot, trans
 
 
@@ -487,17 +539,18 @@ def _outlier_stations(Gs: np.ndarray, C: np.ndarray, X: np.ndarray):
     """
     n = len(Gs)
     _, _, rot, trans = _fit_absolute(Gs, C, X)
-    score = np.maximum(rot / max(np.median(rot), 1e-300), trans / max(np.median(trans), 1e-300))
+    mr, mt = median(rot), median(trans)
+    score = np.maximum(rot / max(mr, 1e-300), trans / max(mt, 1e-300))
     cand = np.flatnonzero(score > 3.0)
     if len(cand) > max(1, n // 4):                        # the worst quarter at most
         cand = cand[np.argpartition(-score[cand], max(1, n // 4) - 1)[:max(1, n // 4)]]
     if not len(cand):
-        return np.array([], int), rot, trans, float(np.median(rot)), float(np.median(trans))
+        return np.array([], int), rot, trans, mr, mt
     rest = np.ones(n, bool)
     rest[cand] = False
     X2, Z2, rot_rest, trans_rest = _fit_absolute(Gs[rest], C[rest], X)
     rot, trans = se3.pose_error(Gs @ X2 @ C, Z2[None])
-    mr, mt = float(np.median(rot_rest)), float(np.median(trans_rest))
+    mr, mt = median(rot_rest), median(trans_rest)
     bad = ((rot[cand] > STATION_OUTLIER_FACTOR_ROT * mr) & (rot[cand] > STATION_OUTLIER_MIN_DEG)) | \
           ((trans[cand] > STATION_OUTLIER_FACTOR_TRANS * mt) & (trans[cand] > STATION_OUTLIER_MIN_MM))
     return np.sort(cand[bad]), rot, trans, mr, mt

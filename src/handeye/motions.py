@@ -384,10 +384,11 @@ def target_pose(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, X: np.ndar
 
     Eye-in-hand: ``Z_i = base_T_gripper[i] @ X @ cam_T_target[i]`` (base_T_target);
     eye-to-hand: ``Z_i = inv(base_T_gripper[i]) @ X @ cam_T_target[i]`` (gripper_T_target).
-    The mean rotation is the chordal L2 mean (``Rotation.mean``), translations are averaged.
+    The mean rotation is the chordal L2 mean (``Rotation.mean``: the quaternion maximizing
+    ``sum (q . q_i)^2``), computed as the nearest rotation to the sum of the matrices, which
+    maximizes ``tr(R^T sum R_i) = sum (4 (q . q_i)^2 - 1)``: the same rotation, with one 3x3 SVD
+    instead of N conversions.  Translations are averaged.
     """
-    from scipy.spatial.transform import Rotation
-
     Zi = robot_poses(base_T_gripper, setup) @ X @ cam_T_target
-    R = Rotation.from_matrix(Zi[:, :3, :3]).mean().as_matrix()
+    R = se3.nearest_rotation(Zi[:, :3, :3].sum(axis=0))
     return se3.make(R, Zi[:, :3, 3].mean(axis=0)), Zi
