@@ -189,3 +189,4 @@ def test_calibrate_all_pairs_of_many_stations_never_forms_them(monkeypatch):
     monkeypatch.setattr(motions, "_motion_stacks", orig)
     A, B, _ = motions.motions_from_poses(G, C, pairing="all")
     assert np.max(np.abs(res.X - handeye.solve_axxb(A, B))) < 1e-12
+

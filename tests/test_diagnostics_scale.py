@@ -89,3 +89,28 @@ def test_both_files_in_millimetres_read_as_metres_are_implausible():
     assert any("millimetres read as metres" in w and "units='mm'" in w for w in res.warnings)  # the CLI: --units mm
     ok = run(st.base_T_gripper, st.cam_T_target)
     assert not ok.diagnostics.implausible
+
+
+@pytest.mark.parametrize("setup", ["eye_in_hand", "eye_to_hand"])
+@pytest.mark.parametrize("pairing", ["all", "strided"])
+def test_closed_form_scale_jackknife_equals_the_explicit_leave_one_out_refits(setup, pairing):
+    """calibration._closed_form_scale (every leave-one-out fit from one set of normal equations)
+    gives the scale of the least squares on the motions and the jackknife std of N explicit
+    refits, each on the motions that do not involve the left-out station."""
+    from handeye import calibration, motions, refinement
+
+    rng = seeded(61)
+    for _ in range(3):
+        n = int(rng.integers(5, 16))
+        st = simulate.add_noise(rng, simulate.stations(rng, n, setup=setup), sensor_rot=np.radians(0.1),
+                                sensor_trans=1e-3)
+        C = st.cam_T_target.copy()
+        C[:, :3, 3] *= rng.uniform(0.8, 1.2)
+        m = motions.build(st.base_T_gripper, C, setup=setup, pairing=pairing)
+        R_X = st.X[:3, :3]
+        s, sd = calibration._closed_form_scale(m, R_X, n, refinement)
+        A, B, pairs = m.A, m.B, m.pairs
+        assert abs(s - refinement.solve_translation_and_scale(A, B, R_X)[1]) < 1e-10 * s
+        loo = np.array([refinement.solve_translation_and_scale(A[keep], B[keep], R_X)[1]
+                        for keep in ((pairs != k).all(1) for k in range(n))])
+        assert abs(sd - np.sqrt((n - 1) / n * np.sum((loo - loo.mean()) ** 2))) < 1e-8 * sd

@@ -124,7 +124,9 @@ def test_quantities_are_computed_once_and_read_only(rng, monkeypatch):
     monkeypatch.setattr(se3, "quat_from_matrix", lambda R: calls.append(np.shape(R)) or orig(R))
     for _ in range(3):
         m.qa, m.qb, m.angle_a, m.angle_b, m.axis_a, m.axis_b, m.quats
-    assert calls == [(28, 3, 3), (28, 3, 3)]
+    # each station rotation converted once; the 28 motions' quaternions are products of those
+    # (issue 14: one conversion per station, not per motion)
+    assert calls == [(8, 3, 3), (8, 3, 3)]
     assert m.qa is m.qa and m.quats[0] is m.qa
     for name in ("qa", "qb", "angle_a", "angle_b", "axis_a", "axis_b"):
         with pytest.raises(ValueError, match="read-only"):
@@ -151,9 +153,9 @@ def test_scaled_and_take_keep_the_computed_rotations(rng):
     np.testing.assert_array_equal(t.qa, m.qa[keep])
     np.testing.assert_array_equal(t.angle_b, m.angle_b[keep])
     np.testing.assert_array_equal(t.pairs, m.pairs[keep])
-    fresh = Motions(t.A, t.B)
-    np.testing.assert_array_equal(fresh.qa, t.qa)
-    np.testing.assert_array_equal(fresh.axis_b, t.axis_b)
+    fresh = Motions(t.A, t.B)            # from the matrices, not the station quaternions: equal to rounding
+    np.testing.assert_allclose(fresh.qa, t.qa, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(fresh.axis_b, t.axis_b, rtol=0, atol=1e-14)
     # a batch of problems scaled per problem
     G = np.stack([st.base_T_gripper, st.base_T_gripper])
     C = np.stack([st.cam_T_target, st.cam_T_target])
@@ -218,10 +220,11 @@ def _record_conversions(monkeypatch) -> collections.Counter:
 @pytest.mark.parametrize("setup", SETUPS)
 @pytest.mark.parametrize("refine", [False, True])
 def test_one_calibrate_converts_each_rotation_once(setup, refine, rng, monkeypatch):
-    """One ``calibrate`` converts each motion rotation (A and B, all pairs) to a quaternion
-    exactly once, shared by the Lemma 2 checks, the solver, sigma_min(G) and the half-turn check
-    (before the one motion representation: three times each), and each station rotation at
-    most once."""
+    """One ``calibrate`` converts each station rotation (as given: base_T_gripper and cam_T_target)
+    to a quaternion exactly once and no motion rotation at all: the motions' quaternions are
+    products of the station ones, shared by the Lemma 2 checks, the solver, sigma_min(G) and the
+    half-turn check (before the one motion representation each motion was converted three times;
+    before issue 14's lean path, once)."""
     st = _noisy(rng, 12, setup)
     G, C = st.base_T_gripper, st.cam_T_target
     m = motions.build(G, C, setup=setup)
@@ -229,6 +232,6 @@ def test_one_calibrate_converts_each_rotation_once(setup, refine, rng, monkeypat
     res = handeye.calibrate(G, C, setup=setup, refine=refine)
     assert se3.pose_error(res.X, st.X)[0] < 1.0                     # it did calibrate (deg)
     per_motion = [seen[r.tobytes()] for r in np.concatenate([m.A[:, :3, :3], m.B[:, :3, :3]])]
-    assert per_motion == [1] * (2 * len(m)), collections.Counter(per_motion)
-    per_station = [seen[r.tobytes()] for r in np.concatenate([m.robot[:, :3, :3], C[:, :3, :3]])]
-    assert max(per_station) <= 1, collections.Counter(per_station)
+    assert per_motion == [0] * (2 * len(m)), collections.Counter(per_motion)
+    per_station = [seen[r.tobytes()] for r in np.concatenate([G[:, :3, :3], C[:, :3, :3]])]
+    assert per_station == [1] * (2 * len(G)), collections.Counter(per_station)

@@ -34,14 +34,8 @@ SIGN_SAFE_ANGLE = np.radians(150.0)
 TWO_STEP_MAX = 200
 
 
-def _hamilton(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product of scalar-last quaternions."""
-    pv, pw, qv, qw = p[..., :3], p[..., 3:], q[..., :3], q[..., 3:]
-    return np.concatenate([pw * qv + qw * pv + np.cross(pv, qv), pw * qw - np.sum(pv * qv, -1, keepdims=True)], -1)
-
-
-def _conj(q: np.ndarray) -> np.ndarray:
-    return q * np.array([-1.0, -1.0, -1.0, 1.0])
+_hamilton = se3.quat_multiply
+_conj = se3.quat_conjugate
 
 
 def _pair_tensor() -> np.ndarray:

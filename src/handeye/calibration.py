@@ -92,11 +92,13 @@ def _check_options(*, refine, noise, loss, robust, estimate_scale, orthonormaliz
 STILL_DEG, STILL_MM = 0.2, 1.0
 
 
-def _check_stations_move(G: np.ndarray) -> None:
+def _check_stations_move(G: np.ndarray, qG: np.ndarray | None = None) -> None:
     """Raise when the robot stands still at every station (only noise separates the poses): the
-    motions then carry no information, which the solvers would report as a singular system."""
-    R0 = G[0, :3, :3]
-    ang = np.degrees(se3.rotation_angle(np.swapaxes(G[:, :3, :3], -1, -2) @ R0)).max()
+    motions then carry no information, which the solvers would report as a singular system.
+    ``qG``: the quaternions of the robot rotations, when already converted."""
+    if qG is None:
+        qG = se3.quat_from_matrix(G[:, :3, :3])
+    ang = np.degrees(se3.quat_angle(se3.quat_multiply(se3.quat_conjugate(qG), qG[0]))).max()
     dist = 1000.0 * np.linalg.norm(G[:, :3, 3] - G[0, :3, 3], axis=-1).max()
     if ang <= STILL_DEG and dist <= STILL_MM:
         raise DegenerateMotionError(
@@ -220,7 +222,10 @@ def calibrate(
         raise DegenerateMotionError(
             f"{len(G)} stations give at most one independent motion; Zhuang & Roth 1991, Theorem 1 "
             "needs two motions with non-parallel axes: record at least 3 stations", "too_few_motions")
-    _check_stations_move(G)
+    # every station rotation converted to a quaternion once, here: the motions' quaternions are
+    # products of these (handeye.motions), shared by every check, the solver and the diagnostics
+    qG, qC = se3.quat_from_matrix(G[:, :3, :3]), se3.quat_from_matrix(C[:, :3, :3])
+    _check_stations_move(G, qG)
     reduced_opts = _reduced_options(dof, camera_z, estimate_scale, camera_yaw)
     noise = as_noise(noise)                 # a Noise: given, or the components to estimate
     n = len(G)
@@ -229,7 +234,7 @@ def calibrate(
 
     def fit_on(mask):
         return _fit_stations(G, C, mask, setup, method, pairing, reference, refine, noise, loss,
-                             estimate_scale, _refine, reduced_opts)
+                             estimate_scale, _refine, reduced_opts, quats=(qG[mask], qC[mask]))
 
     test = None
     robust_note = None
@@ -249,8 +254,11 @@ def calibrate(
     X, Z, s = fit["X"], fit["Z"], fit["scale"]
     Cs = C.copy()
     Cs[:, :3, 3] *= s
-    Zi = motions.robot_poses(G, setup) @ X @ Cs
-    rot_res, trans_res = se3.pose_error(Zi, Z[None])
+    if fit.get("residuals") is not None and inl.all():
+        rot_res, trans_res = fit["residuals"]         # the closed form's, on these very stations
+    else:
+        Zi = motions.robot_poses(G, setup) @ X @ Cs
+        rot_res, trans_res = se3.pose_error(Zi, Z[None])
     messages = list(fit["warnings"])
     if robust_note:
         messages.append(robust_note)
@@ -371,7 +379,7 @@ def _reduced_start(Gi, Ci, setup, pairing, reference, opts):
 
 
 def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, loss, estimate_scale, _refine,
-                  reduced_opts=None):
+                  reduced_opts=None, quats=None):
     """Closed form (+ scale) (+ refinement) on the stations ``inl``.
 
     Nothing is emitted: the near-degeneracy warnings of the motions are returned (``"warnings"``)
@@ -405,7 +413,7 @@ def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, l
     # the one motion representation of this fit: every rotation converted once, shared by the
     # Lemma 2 checks, the solver, the half-turn check, sigma_min(G), the planarity test and the
     # closed-form scale check
-    m = motions.build(Gi, Ci, setup=setup, pairing=pairing, reference=reference)
+    m = motions.build(Gi, Ci, setup=setup, pairing=pairing, reference=reference, quats=quats)
     # with an unknown sensor scale, robot and sensor translations may differ by any factor
     X, diag, _ = _solve_axxb(m, None, method, validate=False, check=True, units=not estimate_scale)
     diag.sigma_min_G = diagnostics.sigma_min_G(m.explicit(), X[:3, :3])
@@ -421,26 +429,30 @@ def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, l
     # wander along the undetermined direction): refuse when the axis spread is within the
     # noise.  Skipped when the rotations do not fit at all (a convention mistake: the
     # residuals say nothing about the noise).
-    rvec = se3.log_so3(Zi[:, :3, :3] @ Z[:3, :3].T)
-    if np.degrees(np.sqrt(np.mean(np.sum(rvec**2, -1)))) <= POOR_FIT_DEG:
-        diag.degeneracy = diagnostics.planarity_test(m.robot[:, :3, :3], Ci[:, :3, :3], rvec,
+    # the test reads only the residuals' sizes: their angles
+    rres = se3.rotation_angle(Zi[:, :3, :3] @ Z[:3, :3].T)
+    if np.degrees(np.sqrt(np.mean(rres**2))) <= POOR_FIT_DEG:
+        diag.degeneracy = diagnostics.planarity_test(m.robot[:, :3, :3], Ci[:, :3, :3], rres,
                                                      quats=(m.q_robot, m.q_sensor))
         if not diag.degeneracy["determined"]:
             raise diagnostics.degenerate_error(diag.degeneracy)
     rf = None
     n_motions = len(m)
+    # the per-station residuals of the closed form (se3.pose_error of these predictions), for the
+    # result when it is not refined
+    residuals = None if refine else (np.degrees(rres), se3.translation_error_mm(Zi[:, :3, 3], Z[:3, 3]))
     # the motions are kept for the closed-form scale check and its jackknife (the refined fit
     # needs them only with few stations); freed before the refinement otherwise: with many
     # stations their explicit (strided) stacks are a large part of the memory
     keep = m if not refine or len(Gi) < SCALE_JACKKNIFE_BELOW else None
-    del m, Zi, rvec, Cs
+    del m, Zi, rres, Cs
     if refine:
         sub = noise.subset(inl)
         rf = _refine.refine(Gi, Ci, X, Z, setup=setup, noise=sub, loss=loss,
                             estimate_scale=estimate_scale, scale0=s)
         X, Z, s = rf.X, rf.Z, rf.scale
     return {"X": X, "Z": Z, "scale": s, "rf": rf, "diag": diag, "n_motions": n_motions, "motions": keep,
-            "warnings": list(dict.fromkeys(diag.warnings))}
+            "residuals": residuals, "warnings": list(dict.fromkeys(diag.warnings))}
 
 
 #: Residuals whose total chi-square under a *given* noise model has a p-value below this are
@@ -459,22 +471,24 @@ def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
     so the least-squares formula would understate it)."""
     m = m.explicit()             # all pairs of many stations: their strided subset
     A, B, pairs = m.A, m.B, m.pairs
-    _, s = _refine.solve_translation_and_scale(A, B, R_X)
-    # every leave-one-out fit from the normal equations at once: the sums over all motions less
-    # the sums over the motions of the left-out station (the least squares of
-    # solve_translation_and_scale on the motions kept)
+    # the normal equations of solve_translation_and_scale's rows, per motion, and every
+    # leave-one-out fit from them at once: the sums over all motions less the sums over the
+    # motions of the left-out station (one product with the station-motion incidence matrix)
     rows = np.concatenate([A[:, :3, :3] - np.eye(3), -(B[:, :3, 3] @ R_X.T)[:, :, None]], -1)   # (M, 3, 4)
-    Nm = np.swapaxes(rows, -1, -2) @ rows
-    bm = (np.swapaxes(rows, -1, -2) @ -A[:, :3, 3:])[:, :, 0]
-    Ns = np.zeros((n, 4, 4))
-    bs = np.zeros((n, 4))
-    for col in (0, 1):
-        np.add.at(Ns, pairs[:, col], Nm)
-        np.add.at(bs, pairs[:, col], bm)
-    kept = len(pairs) - np.bincount(pairs.ravel(), minlength=n)
-    ok = kept >= 2
+    rowsT = np.swapaxes(rows, -1, -2)
+    Nm = (rowsT @ rows).reshape(-1, 16)
+    bm = (rowsT @ -A[:, :3, 3:])[:, :, 0]
+    Nt, bt = Nm.sum(0).reshape(4, 4), bm.sum(0)
+    s = float(np.linalg.lstsq(Nt, bt, rcond=None)[0][3])
+    if not s > 0:                # refused by the least squares on the motions, with its reason
+        _, s = _refine.solve_translation_and_scale(A, B, R_X)
+    E = np.zeros((n, len(pairs)))
+    E[pairs[:, 0], np.arange(len(pairs))] = 1.0
+    E[pairs[:, 1], np.arange(len(pairs))] = 1.0
+    Ns, bs = (E @ Nm).reshape(n, 4, 4), E @ bm
+    ok = len(pairs) - E.sum(1) >= 2
     try:
-        sol = np.linalg.solve((Nm.sum(0) - Ns)[ok], (bm.sum(0) - bs)[ok][:, :, None])[:, :, 0]
+        sol = np.linalg.solve((Nt - Ns)[ok], (bt - bs)[ok][:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
         return s, None
     loo = sol[:, 3]

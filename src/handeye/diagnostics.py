@@ -147,8 +147,7 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
         robot and sensor translations whose sizes differ by more than :data:`UNIT_RATIO`.
     """
     m = as_motions(A, B)
-    A, B = m.A, m.B
-    M = A.shape[-3]
+    M = m.n_motions
     if M < 1:
         raise DegenerateMotionError("no motions given", "too_few_motions")
     qa, ta, tb = m.qa, m.angle_a, m.angle_b
@@ -179,9 +178,19 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
     top = top[ta[top] >= min(np.radians(SMALL_ROTATION_DEG), 0.25 * ta.max())]
     k = m.axis_a[top]
     max_axis_angle = np.degrees(np.arccos(np.clip(np.abs(k @ k.T).min(), 0.0, 1.0)))
-    # sum (R_A - I)^T (R_A - I) = 2 M I - S - S^T with S = sum R_A (rotations are orthogonal)
-    S = A[..., :3, :3].sum(axis=0)
-    obs = np.sqrt(max(np.linalg.eigvalsh(2.0 * np.eye(3) - (S + S.T) / M)[0], 0.0))
+    if m.all_pairs:
+        # all pairs of stations: the motion sums from station sums (docs/allpairs.md), no motion formed
+        from . import allpairs
+
+        scatter = allpairs.rotation_scatter(m.robot) / M
+        sa, sb = allpairs.motion_translation_sums(m.robot, m.sensor)
+        la, lb = float(np.sqrt(sa / M)), float(np.sqrt(sb / M))
+    else:
+        # sum (R_A - I)^T (R_A - I) = 2 M I - S - S^T with S = sum R_A (rotations are orthogonal)
+        S = m.A[..., :3, :3].sum(axis=0)
+        scatter = 2.0 * np.eye(3) - (S + S.T) / M
+        la, lb = (float(np.sqrt(np.mean(np.einsum("mi,mi->m", T[:, :3, 3], T[:, :3, 3])))) for T in (m.A, m.B))
+    obs = np.sqrt(max(np.linalg.eigvalsh(scatter)[0], 0.0))
     diag = MotionDiagnostics(
         n_motions=int(M), n_rotating=int(rotating.sum()),
         angle_min_deg=float(np.degrees(ta.min())), angle_median_deg=float(np.degrees(median(ta))),
@@ -207,7 +216,6 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
             f"{diag.angle_mismatch_median_deg:.3g} deg, max {diag.angle_mismatch_max_deg:.3g} deg); "
             "no X can fit well: check that poses are paired station by station, that the setup is "
             "right, and that neither pose stack is inverted")
-    la, lb = (float(np.sqrt(np.mean(np.einsum("mi,mi->m", T[:, :3, 3], T[:, :3, 3])))) for T in (A, B))
     if units and min(la, lb) > 0 and max(la, lb) / min(la, lb) > UNIT_RATIO:
         big, ratio = ("robot", la / lb) if la > lb else ("sensor", lb / la)
         diag.warnings.append(
@@ -236,9 +244,10 @@ def sigma_min_G(motions: Motions, R_X: np.ndarray, *args) -> float:
     kA = motions.axis_a[keep]
     kB = motions.axis_b[keep]
     kB = kB * np.sign(np.einsum("mi,mi->m", kA, kB @ R_X.T) + 1e-300)[:, None]
-    G = se3.skew(kA + kB)
-    lam = np.linalg.eigvalsh(np.einsum("mki,mkj->ij", G, G))
-    return float(np.sqrt(max(lam[0], 0.0) / keep.sum()))
+    # G^T G = sum_m Omega(v_m)^T Omega(v_m) = sum_m (|v_m|^2 I - v_m v_m^T), v = kA + kB
+    v = kA + kB
+    lam = np.linalg.eigvalsh(np.einsum("mi,mi->", v, v) * np.eye(3) - v.T @ v)
+    return float(np.sqrt(max(lam[0], 0.0) / len(v)))
 
 
 def _off_axis(R: np.ndarray, side: str, q: np.ndarray | None = None) -> tuple[float, np.ndarray]:
@@ -290,8 +299,9 @@ def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.
         Robot-frame rotations ``P_i`` (motions ``A = P_i^-1 P_j``).
     sensor_R : (N, 3, 3)
         Sensor rotations ``cam_T_target`` (motions ``B = C_i C_j^-1``).
-    rot_residuals : (N, 3)
-        Rotation residual vectors (rad) of the fitted X, Z.
+    rot_residuals : (N, 3) or (N,)
+        Rotation residual vectors (rad) of the fitted X, Z, or their norms (only the sum of their
+        squares is read).
     quats : (q_robot, q_sensor), optional
         The station quaternions ``(N, 4)`` of ``robot_R`` and ``sensor_R`` when already computed
         (:attr:`handeye.motions.Motions.q_robot`, ``q_sensor``).
@@ -464,6 +474,15 @@ def _nearest_rotation3(M: np.ndarray) -> np.ndarray:
     return R
 
 
+def _pinv_psd(A: np.ndarray) -> np.ndarray:
+    """Pseudo-inverse of a small symmetric positive semi-definite matrix from its eigendecomposition
+    (the singular values are the eigenvalues): ``np.linalg.pinv``'s cutoff (``1e-15`` times the
+    largest), with one ``eigh`` instead of an SVD and its checks."""
+    w, V = np.linalg.eigh(A)
+    big = np.abs(w) > 1e-15 * np.abs(w).max()
+    return (V * np.where(big, 1.0 / np.where(big, w, 1.0), 0.0)) @ V.T
+
+
 def _leave_one_out(J: np.ndarray | None, r: np.ndarray, P: np.ndarray | None = None) -> np.ndarray:
     """Norms of the leave-one-out residuals ``(I - H_ii)^+ r_i`` of a linear least squares with
     per-station Jacobian blocks ``J`` ``(N, 3, p)`` and residuals ``r`` ``(N, 3)``, for every station
@@ -479,7 +498,7 @@ def _leave_one_out(J: np.ndarray | None, r: np.ndarray, P: np.ndarray | None = N
     if J is None or len(r) > LOO_MAX_STATIONS:
         return np.sqrt(np.einsum("ni,ni->n", r, r))
     if P is None:
-        P = np.linalg.pinv(np.einsum("nki,nkj->ij", J, J))
+        P = _pinv_psd(np.einsum("nki,nkj->ij", J, J))
     H = J @ P @ np.swapaxes(J, -1, -2)                                   # (N, 3, 3)
     I_H = np.eye(3) - H
     # |det| >= 1e-6 bounds the condition number (eigenvalues of I - H_ii lie in [0, 1]), so the
@@ -514,7 +533,7 @@ def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int 
         RX = _nearest_rotation3((K.T @ RZ.ravel()).reshape(3, 3))
     RZ = _nearest_rotation3((K @ RX.ravel()).reshape(3, 3))
     RGX = RG @ RX
-    omega = se3.log_so3(RZ.T @ RGX @ RC)
+    omega = se3.rotvec_from_quat(se3.quat_from_matrix(RZ.T @ RGX @ RC))
     # Jacobians (N, 3, 6): rotation [R_C^T, -I], translation [R_G, -I]; their normal matrices
     # from station sums: [[N I, -S^T], [-S, N I]] with S = sum R_C^T (rotation), sum R_G (translation)
     eye = np.broadcast_to(np.eye(3), RG.shape)

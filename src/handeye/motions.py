@@ -41,6 +41,8 @@ side of the robot pose a setup uses.
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,6 +98,17 @@ def station_pairs(n: int, pairing: str = "auto", *, reference: int = 0, order=No
     return np.stack([order[i], order[j]], 1)
 
 
+@functools.lru_cache(maxsize=AUTO_ALL_MAX)
+def _cached_all_pairs(n: int) -> np.ndarray:
+    return _frozen(station_pairs(n, "all"))
+
+
+def _all_pairs(n: int) -> np.ndarray:
+    """``station_pairs(n, "all")``, read-only; kept for the sizes of ``pairing="auto"``'s all pairs
+    (formed once per size, not once per calibration)."""
+    return _cached_all_pairs(n) if n <= AUTO_ALL_MAX else _frozen(station_pairs(n, "all"))
+
+
 def robot_poses(base_T_gripper, setup: str, *, inverse: bool = False) -> np.ndarray:
     """The robot-side pose ``P_i`` of each station in ``P_i @ X @ cam_T_target[i] = Z``.
 
@@ -114,17 +127,61 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _vnorm(q: np.ndarray) -> np.ndarray:
+    """Norms of the vector parts of quaternions ``(..., 4)``."""
+    v = q[..., :3]
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return np.where(n > 0, v / np.where(n > 0, n, 1.0), 0.0)
+    n = np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
+    return v / np.where(n > 0, n, np.inf)
 
 
 #: The rotation quantities of :class:`Motions`: name -> how it is computed (from the others).
+def _motion_quaternions(m, robot: bool) -> np.ndarray:
+    """Canonical (``w >= 0``) quaternions of the robot (``A``) or sensor (``B``) motions.
+
+    Motions of stations: products of the station quaternions, each station rotation converted
+    once (``a_ij = p_i^* p_j`` for ``A = P_i^-1 P_j``, ``b_ij = c_i c_j^*`` for ``B = C_i C_j^-1``;
+    docs/allpairs.md), no motion matrix formed or converted.  Motions given as stacks: their
+    matrices converted (:func:`handeye.se3.quat_from_matrix`).
+    """
+    pairs = m.pairs if m.robot is not None else None
+    if pairs is None:
+        return se3.quat_from_matrix((m.A if robot else m.B)[..., :3, :3])
+    i, j = pairs[..., 0], pairs[..., 1]
+    q = m.q_robot if robot else m.q_sensor
+    # the product as a matrix per station: p_i^* p_j = L(p_i^*) p_j, c_i c_j^* = L(c_i) c_j^*
+    left = (q @ (_CONJ_LEFT if robot else _LEFT)).reshape(q.shape[:-1] + (4, 4))
+    right = q if robot else se3.quat_conjugate(q)
+    out = (left[..., i, :, :] @ right[..., j, :, None])[..., 0]
+    out *= np.where(out[..., 3:] < 0, -1.0, 1.0)
+    return out
+
+
+def _product_maps() -> tuple[np.ndarray, np.ndarray]:
+    """``W`` (4, 16) with ``(q @ W).reshape(4, 4) = L`` such that ``L p = q^* p`` (robot motions) and
+    ``L p = q p`` (sensor motions), Hamilton products of scalar-last quaternions."""
+    E = np.eye(4)
+    out = []
+    for conj in (True, False):
+        W = np.zeros((4, 4, 4))          # [m, k, n]: (q p)_k = sum_mn q_m p_n W[m, k, n]
+        for a in range(4):
+            for b in range(4):
+                W[a, :, b] = se3.quat_multiply(se3.quat_conjugate(E[a]) if conj else E[a], E[b])
+        out.append(W.reshape(4, 16))
+    return out[0], out[1]
+
+
+_CONJ_LEFT, _LEFT = _product_maps()
+
+
 _ROTATION_QUANTITIES = {
-    "qa": lambda m: se3.quat_from_matrix(m.A[..., :3, :3]),
-    "qb": lambda m: se3.quat_from_matrix(m.B[..., :3, :3]),
-    "angle_a": lambda m: 2.0 * np.arctan2(np.linalg.norm(m.qa[..., :3], axis=-1), m.qa[..., 3]),
-    "angle_b": lambda m: 2.0 * np.arctan2(np.linalg.norm(m.qb[..., :3], axis=-1), m.qb[..., 3]),
+    "qa": lambda m: _motion_quaternions(m, True),
+    "qb": lambda m: _motion_quaternions(m, False),
+    "angle_a": lambda m: 2.0 * np.arctan2(_vnorm(m.qa), m.qa[..., 3]),
+    "angle_b": lambda m: 2.0 * np.arctan2(_vnorm(m.qb), m.qb[..., 3]),
     "axis_a": lambda m: _unit(m.qa[..., :3]),
     "axis_b": lambda m: _unit(m.qb[..., :3]),
 }
@@ -217,7 +274,7 @@ class Motions:
         """Station indices ``(..., M, 2)`` of the motions (None for motions given as stacks)."""
         if self._pairs is None and self.all_pairs:
             if "pairs" not in self._formed:
-                self._formed["pairs"] = _frozen(station_pairs(self.n_stations, "all"))
+                self._formed["pairs"] = _all_pairs(self.n_stations)
             return self._formed["pairs"]
         return self._pairs
 
@@ -300,7 +357,7 @@ def as_motions(A, B=None) -> Motions:
     return Motions(np.asarray(A, dtype=float), np.asarray(B, dtype=float))
 
 
-def build(G, C, *, setup: str, pairing: str = "auto", reference: int = 0, pairs=None) -> Motions:
+def build(G, C, *, setup: str, pairing: str = "auto", reference: int = 0, pairs=None, quats=None) -> Motions:
     """The motion builder: stations -> :class:`Motions` (no validation: for poses already checked).
 
     Parameters
@@ -322,22 +379,33 @@ def build(G, C, *, setup: str, pairing: str = "auto", reference: int = 0, pairs=
         per station (not per motion), formed when first read; ``all_pairs`` is True when the
         pairs are every unordered pair in :func:`station_pairs` order (``"all"``, ``"auto"`` up to
         :data:`AUTO_ALL_MAX` stations, or those pairs given).
+    quats : (q_G, q_C), optional
+        The canonical quaternions (:func:`handeye.se3.quat_from_matrix`) of the rotations of ``G``
+        and ``C`` when the caller has them (:func:`handeye.calibrate` converts each station
+        rotation once): the station quaternions are then not converted again (eye-to-hand, the
+        robot-side ones are the conjugates, the rotations of the inverted poses).
     """
     setup = normalize_setup(setup)
     G = np.asarray(G, dtype=float)
     C = np.asarray(C, dtype=float)
     n = G.shape[-3]
+    cache = {}
+    if quats is not None:
+        qG, qC = (np.asarray(q, dtype=float) for q in quats)
+        cache = {"q_robot": _frozen(se3.quat_conjugate(qG) if setup == "eye_to_hand" else qG.copy()),
+                 "q_sensor": _frozen(qC.copy())}
     if pairs is None:
         if pairing not in PAIRINGS:
             raise HandEyeError(f"pairing must be one of {PAIRINGS}, got {pairing!r}")
         if pairing == "all" or (pairing == "auto" and n <= AUTO_ALL_MAX):
             if n < 2:
                 raise HandEyeError(f"need at least 2 stations to form a motion, got {n}")
-            return Motions(None, None, None, robot_poses(G, setup), C, setup, all_pairs=True)
+            return Motions(None, None, None, robot_poses(G, setup), C, setup, all_pairs=True, _cache=cache)
         pairs = station_pairs(n, pairing, reference=reference)
     pairs = np.asarray(pairs)
     all_pairs = pairs.ndim == 2 and len(pairs) == n * (n - 1) // 2 and np.array_equal(pairs, station_pairs(n, "all"))
-    return Motions(None, None, None if all_pairs else pairs, robot_poses(G, setup), C, setup, all_pairs=all_pairs)
+    return Motions(None, None, None if all_pairs else pairs, robot_poses(G, setup), C, setup, all_pairs=all_pairs,
+                   _cache=cache)
 
 
 def motions_from_poses(

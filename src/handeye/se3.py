@@ -53,6 +53,24 @@ def _ortho_defect(R: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Up to this many poses :func:`check_poses` first tries one whole-stack test (fewer array operations;
+#: beyond it the per-pose test below is faster).
+_FAST_CHECK_MAX = 4096
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _rigid_within(flat: np.ndarray, tol: float, limit: float, limit_t: float) -> bool:
+    """Whether every pose of ``flat`` ``(N, 4, 4)`` passes :func:`check_poses`' tests: finite, translation
+    within ``limit_t``, last row within ``tol``, ``max |R^T R - I|`` and ``|det R - 1|`` within ``limit``."""
+    if not np.isfinite(flat).all() or np.abs(flat[:, :3, 3]).max() > limit_t:
+        return False
+    R = flat[:, :3, :3]
+    D = np.einsum("nki,nkj->nij", R, R)
+    D -= np.eye(3)
+    return bool(np.abs(flat[:, 3, :] - _LAST_ROW).max() <= tol and np.abs(D).max() <= limit
+                and np.abs(_det3(R) - 1.0).max() <= limit)
+
+
 def check_poses(
     T, name: str = "poses", *, tol: float = ORTHO_TOL, orthonormalize: bool = False,
     max_translation: float | None = None,
@@ -92,12 +110,19 @@ def check_poses(
     flat = T.reshape(-1, 4, 4)
     if flat.shape[0] == 0:
         raise PoseError(name, None, "the stack is empty")
+    limit_t = MAX_TRANSLATION if max_translation is None else max_translation
+    limit = REPAIR_TOL if orthonormalize else tol
+    if flat.shape[0] <= _FAST_CHECK_MAX and _rigid_within(flat, tol, limit, limit_t):
+        # the common case of a few poses, all fine: a handful of whole-stack reductions
+        if orthonormalize:
+            U, _, Vt = np.linalg.svd(flat[:, :3, :3])
+            flat[:, :3, :3] = U @ Vt
+        return flat.reshape(T.shape)
     finite = np.isfinite(flat).all(axis=(1, 2))
     if not finite.all():
         i = int(np.argmin(finite))
         r, c = (int(v) for v in np.argwhere(~np.isfinite(flat[i]))[0])
         raise PoseError(name, _index(i, batch), f"contains NaN or infinity (entry [{r}, {c}] = {flat[i, r, c]})")
-    limit_t = MAX_TRANSLATION if max_translation is None else max_translation
     tmax = np.abs(flat[:, :3, 3]).max(axis=1)
     if (tmax > limit_t).any():
         i = int(np.argmax(tmax > limit_t))
@@ -109,7 +134,6 @@ def check_poses(
     ortho = _ortho_defect(R)
     last = np.abs(flat[:, 3, :3]).max(axis=1)
     np.maximum(last, np.abs(flat[:, 3, 3] - 1.0), out=last)
-    limit = REPAIR_TOL if orthonormalize else tol
     # one combined test on the fast path; the code below only runs to name the defect
     ok = (last <= tol) & (np.maximum(ortho, np.abs(det - 1.0)) <= limit)
     if ok.all():
@@ -224,9 +248,24 @@ _TO_LAST = [1, 2, 3, 0]
 _TO_FIRST = [3, 0, 1, 2]
 
 
-#: For each row k of ``K = 4 q q^T``, the positions of K[k, 0..3] among its 10 distinct entries
-#: (diagonal x, y, z, w first, then xy, xz, yz, xw, yw, zw).
-_K_ROWS = np.array([[0, 4, 5, 7], [4, 1, 6, 8], [5, 6, 2, 9], [7, 8, 9, 3]])
+def _shepperd_map() -> tuple[np.ndarray, np.ndarray]:
+    """``W`` (9, 16) and ``c`` (16,): ``K = 4 q q^T`` (rows and columns x, y, z, w) of a rotation R is
+    ``vec(R) @ W + c`` (row-major vec), since every entry of K is linear in R
+    (``4 x^2 = 1 + R00 - R11 - R22``, ``4 x w = R21 - R12``, ...)."""
+    e = {f"r{i}{j}": 3 * i + j for i in range(3) for j in range(3)}
+    upper = {(0, 0): "+r00 -r11 -r22", (1, 1): "-r00 +r11 -r22", (2, 2): "-r00 -r11 +r22", (3, 3): "+r00 +r11 +r22",
+             (0, 1): "+r01 +r10", (0, 2): "+r02 +r20", (1, 2): "+r12 +r21",
+             (0, 3): "+r21 -r12", (1, 3): "+r02 -r20", (2, 3): "+r10 -r01"}
+    W, c = np.zeros((9, 16)), np.zeros(16)
+    for (a, b), terms in upper.items():
+        for t in terms.split():
+            W[e[t[1:]], 4 * a + b] = W[e[t[1:]], 4 * b + a] = 1.0 if t[0] == "+" else -1.0
+        if a == b:
+            c[5 * a] = 1.0
+    return W, c
+
+
+_SHEPPERD_W, _SHEPPERD_C = _shepperd_map()
 
 
 def quat_from_matrix(R, *, scalar_first: bool = False) -> np.ndarray:
@@ -234,22 +273,63 @@ def quat_from_matrix(R, *, scalar_first: bool = False) -> np.ndarray:
 
     Scalar-last ``(x, y, z, w)``, or ``(w, x, y, z)`` with ``scalar_first=True``.  The same result
     as ``Rotation.from_matrix(R).as_quat(canonical=True, scalar_first=...)`` for exact rotations
-    (tested), vectorized over any number of leading axes and 2-5 times faster than scipy at every
-    batch size (``benchmarks/bench_rotation.py``), because the solvers convert every motion of
-    every Monte Carlo trial on a hot path.  The entries of ``K = 4 q q^T`` are linear in R
-    (``4 x^2 = 1 + R00 - R11 - R22``, ``4 x w = R21 - R12``, ...); the row of K with the largest
-    diagonal entry is the best conditioned multiple of q (Shepperd 1978), so this is accurate at
-    every angle, 180 degrees included.  Elementwise arithmetic only: a matrix product here would
-    go through BLAS, whose threads slow it down tenfold on a loaded machine.
+    (tested), vectorized over any number of leading axes and faster than scipy at every batch
+    size (``benchmarks/bench_rotation.py``), because the solvers convert every motion of every
+    Monte Carlo trial on a hot path.  The entries of ``K = 4 q q^T`` are linear in R
+    (``4 x^2 = 1 + R00 - R11 - R22``, ``4 x w = R21 - R12``, ...: one fixed 9 x 16 map); the row
+    of K with the largest diagonal entry is the best conditioned multiple of q (Shepperd 1978),
+    so this is accurate at every angle, 180 degrees included.  The map is an ``einsum`` (no BLAS
+    call, whose threads slow small products down on a loaded machine), then one gather of the
+    chosen rows: a fixed handful of array operations whatever the batch size.
     """
     R = np.asarray(R, dtype=float)
     batch = R.shape[:-2]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R.reshape(-1, 9).T
-    K = np.stack([1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22, 1 + r00 + r11 + r22,
-                  r01 + r10, r02 + r20, r12 + r21, r21 - r12, r02 - r20, r10 - r01])
-    q = np.take_along_axis(K, _K_ROWS[np.argmax(K[:4], axis=0)].T, axis=0)          # (4, N)
-    q *= np.where(q[3] < 0, -1.0, 1.0) / np.sqrt(np.einsum("ij,ij->j", q, q))
-    return (q[_TO_FIRST] if scalar_first else q).T.reshape(batch + (4,))
+    K = np.einsum("ni,ik->nk", R.reshape(-1, 9), _SHEPPERD_W)
+    K += _SHEPPERD_C
+    n = len(K)
+    q = K.reshape(-1, 4)[np.argmax(K[:, ::5], axis=1) + np.arange(0, 4 * n, 4)]      # (n, 4): row k of K
+    norm = np.sqrt(np.einsum("ij,ij->i", q, q))
+    q /= np.where(q[:, 3] < 0, -norm, norm)[:, None]
+    if scalar_first:
+        q = q[:, _TO_FIRST]
+    return q.reshape(batch + (4,))
+
+
+def quat_multiply(p, q) -> np.ndarray:
+    """Hamilton product ``p q`` of scalar-last quaternions ``(..., 4)`` (broadcast): the quaternion
+    of ``R(p) @ R(q)`` (Sola 2017, "Quaternion kinematics for the error-state Kalman filter",
+    eq. (13)).  Products of unit quaternions are unit to rounding; not normalized here."""
+    pv, pw, qv, qw = p[..., :3], p[..., 3:], q[..., :3], q[..., 3:]
+    out = np.empty(np.broadcast_shapes(p.shape, q.shape))
+    out[..., :3] = pw * qv + qw * pv + cross(pv, qv)
+    out[..., 3:] = pw * qw - np.sum(pv * qv, -1, keepdims=True)
+    return out
+
+
+def quat_conjugate(q) -> np.ndarray:
+    """Conjugate ``q^*`` of scalar-last quaternions ``(..., 4)``: the inverse rotation."""
+    return np.asarray(q, dtype=float) * _CONJ
+
+
+_CONJ = np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+def quat_angle(q) -> np.ndarray:
+    """Rotation angle in ``[0, pi]`` of quaternions ``(..., 4)`` (scalar last, any sign, any norm):
+    ``2 atan2(|v|, |w|)``, accurate near 0 and pi."""
+    q = np.asarray(q, dtype=float)
+    return 2.0 * np.arctan2(np.sqrt(np.einsum("...i,...i->...", q[..., :3], q[..., :3])), np.abs(q[..., 3]))
+
+
+def rotvec_from_quat(q) -> np.ndarray:
+    """Rotation vectors ``(..., 3)`` of norm at most pi of quaternions ``(..., 4)`` (scalar last, any
+    sign and norm): ``angle * v / |v|`` with the sign for which ``w >= 0`` (``Log`` from the quaternion,
+    the same vector as :func:`log_so3` of its matrix, to rounding)."""
+    q = np.asarray(q, dtype=float)
+    v = q[..., :3] * np.where(q[..., 3:] < 0, -1.0, 1.0)
+    n = np.sqrt(np.einsum("...i,...i->...", v, v))
+    angle = 2.0 * np.arctan2(n, np.abs(q[..., 3]))
+    return v * (angle / np.where(n > 0, n, 1.0))[..., None]
 
 
 def matrix_from_quat(q, *, scalar_first: bool = False) -> np.ndarray:
