@@ -539,12 +539,15 @@ def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int 
     eye = np.broadcast_to(np.eye(3), RG.shape)
     Jt = np.concatenate([RG, -eye], axis=2)
     c = np.einsum("nij,nj->ni", RGX, C[:, :3, 3]) + Gs[:, :3, 3]
-    theta = -np.linalg.lstsq(np.einsum("nki,nkj->ij", Jt, Jt), np.einsum("nki,nk->i", Jt, c), rcond=None)[0]
+    # the minimum-norm least squares (t_X, t_Z): t_X along a common rotation axis is undetermined
+    # when every station turns about it (a 4-axis robot's data)
+    Pt = _pinv_psd(np.einsum("nki,nkj->ij", Jt, Jt))
+    theta = -Pt @ np.einsum("nki,nk->i", Jt, c)
     e = Jt @ theta + c
     small = n <= LOO_MAX_STATIONS
     rot = np.degrees(_leave_one_out(np.concatenate([np.swapaxes(RC, -1, -2), -eye], axis=2) if small else None,
                                     omega))
-    trans = 1e3 * _leave_one_out(Jt, e)
+    trans = 1e3 * _leave_one_out(Jt, e, Pt)
     return se3.make(RX, theta[:3]), se3.make(RZ, theta[3:]), rot, trans
 
 
