@@ -190,3 +190,20 @@ def test_calibrate_all_pairs_of_many_stations_never_forms_them(monkeypatch):
     A, B, _ = motions.motions_from_poses(G, C, pairing="all")
     assert np.max(np.abs(res.X - handeye.solve_axxb(A, B))) < 1e-12
 
+
+
+@pytest.mark.parametrize("setup", SETUPS)
+def test_consistent_signs_of_one_problem_equal_those_of_a_batch(setup):
+    """consistent_sensor_quaternions indexes one problem directly and a batch by take_along_axis:
+    the same signs, for look-at and random stations (the two-step and sign-free rules included)."""
+    rng = seeded(23)
+    for kind in ("look-at", "random"):
+        for _ in range(5):
+            G, C = _stations(rng, 12, setup, kind)
+            P = motions.robot_poses(G, setup)
+            qp, qc = se3.quat_from_matrix(P[:, :3, :3]), se3.quat_from_matrix(C[:, :3, :3])
+            one = allpairs.consistent_sensor_quaternions(qp, qc, P[:, :3, :3], C[:, :3, :3])
+            batch = allpairs.consistent_sensor_quaternions(np.stack([qp, qp]), np.stack([qc, qc]),
+                                                           np.stack([P[:, :3, :3]] * 2), np.stack([C[:, :3, :3]] * 2))
+            np.testing.assert_array_equal(batch[0], one)
+            np.testing.assert_array_equal(batch[1], one)

@@ -209,3 +209,17 @@ def test_inverse_left_jacobian():
         u = 1e-7 * rng.normal(size=3)
         got = se3.log_so3(se3.exp_so3(u) @ se3.exp_so3(phi)) - phi
         np.testing.assert_allclose(got, se3.left_jacobian_inv_so3(phi) @ u, atol=1e-12)
+
+
+def test_matrix_from_one_quaternion_is_scipys():
+    """se3.matrix_from_quat's one-quaternion formula equals scipy's conversion (unnormalized input,
+    both orders, 180 degrees)."""
+    from conftest import seeded
+    from scipy.spatial.transform import Rotation
+
+    rng = seeded(4)
+    qs = list(rng.normal(size=(50, 4))) + [np.array([1.0, 0, 0, 0]), np.array([0, 0, 0, 2.0]), np.array([0, 1e-9, 0, 1.0])]
+    for q in qs:
+        for first in (False, True):
+            ref = Rotation.from_quat(q, scalar_first=first).as_matrix()
+            np.testing.assert_allclose(se3.matrix_from_quat(q, scalar_first=first), ref, rtol=0, atol=2e-15)

@@ -69,10 +69,14 @@ def consistent_sensor_quaternions(q_robot: np.ndarray, q_sensor: np.ndarray, R_r
     """
     # reference station: the one nearest the principal direction of the robot quaternions (their
     # sign-free mean), so that its motions to the others rotate least
+    single = q_robot.ndim == 2          # one problem: plain indexing instead of take_along_axis
     _, V = np.linalg.eigh(np.swapaxes(q_robot, -1, -2) @ q_robot)
     k = np.argmax(np.abs(q_robot @ V[..., :, -1:]), axis=-2)[..., None]               # (..., 1, 1)
-    ref_p = np.take_along_axis(q_robot, k, axis=-2)
-    ref_c = np.take_along_axis(q_sensor, k, axis=-2)
+    if single:
+        ref_p, ref_c = q_robot[k[0]], q_sensor[k[0]]
+    else:
+        ref_p = np.take_along_axis(q_robot, k, axis=-2)
+        ref_c = np.take_along_axis(q_sensor, k, axis=-2)
     dp = np.sum(ref_p * q_robot, -1)
     dc = np.sum(ref_c * q_sensor, -1)
     c = np.cos(SIGN_SAFE_ANGLE / 2.0)
@@ -84,9 +88,14 @@ def consistent_sensor_quaternions(q_robot: np.ndarray, q_sensor: np.ndarray, R_r
         Gc = q_sensor @ np.swapaxes(q_sensor, -1, -2)
         score = np.where(near[..., :, None], np.minimum(np.abs(Gp), np.abs(Gc)), -1.0)      # [j near, i]
         j = np.argmax(score, axis=-2)[..., None, :]                                          # (..., 1, N)
-        hop = np.take_along_axis(score, j, -2)[..., 0, :] >= c
-        via = np.take_along_axis(sign, j[..., 0, :], -1) * np.where(
-            np.take_along_axis(Gp, j, -2)[..., 0, :] * np.take_along_axis(Gc, j, -2)[..., 0, :] < 0, -1.0, 1.0)
+        if single:
+            jj, ii = j[0], np.arange(len(sign))
+            hop = score[jj, ii] >= c
+            via = sign[jj] * np.where(Gp[jj, ii] * Gc[jj, ii] < 0, -1.0, 1.0)
+        else:
+            hop = np.take_along_axis(score, j, -2)[..., 0, :] >= c
+            via = np.take_along_axis(sign, j[..., 0, :], -1) * np.where(
+                np.take_along_axis(Gp, j, -2)[..., 0, :] * np.take_along_axis(Gc, j, -2)[..., 0, :] < 0, -1.0, 1.0)
         sign = np.where(near, sign, via)
         near = near | hop
     out = q_sensor * sign[..., None]

@@ -38,6 +38,7 @@ Judged against the noise (set by :func:`handeye.calibrate` after the fit):
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -173,11 +174,16 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
             "calibrate with dof=4 and X's z given (docs/reduced.md).", "parallel_axes" if M >= 2 and rotating.sum() >= 2 else "too_few_motions",
             unobservable_axis=axis)
     mismatch = np.abs(ta - tb)
-    top = np.argsort(-ta)[:MAX_AXIS_PAIRS_MOTIONS]
+    order = np.argsort(-ta)
+    by_angle = ta[order]                                   # descending: max, median, min from one sort
+    t_max, t_min = float(by_angle[0]), float(by_angle[-1])
+    h = M // 2
+    t_median = float(by_angle[h]) if M % 2 else float((by_angle[h] + by_angle[h - 1]) / 2.0)
+    top = order[:MAX_AXIS_PAIRS_MOTIONS]
     # axes of small rotations are noise-dominated: only clearly rotating motions count
-    top = top[ta[top] >= min(np.radians(SMALL_ROTATION_DEG), 0.25 * ta.max())]
+    top = top[ta[top] >= min(math.radians(SMALL_ROTATION_DEG), 0.25 * t_max)]
     k = m.axis_a[top]
-    max_axis_angle = np.degrees(np.arccos(np.clip(np.abs(k @ k.T).min(), 0.0, 1.0)))
+    max_axis_angle = math.degrees(math.acos(min(max(float(np.abs(k @ k.T).min()), 0.0), 1.0)))
     if m.all_pairs:
         # all pairs of stations: the motion sums from station sums (docs/allpairs.md), no motion formed
         from . import allpairs
@@ -190,15 +196,15 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
         S = m.A[..., :3, :3].sum(axis=0)
         scatter = 2.0 * np.eye(3) - (S + S.T) / M
         la, lb = (float(np.sqrt(np.mean(np.einsum("mi,mi->m", T[:, :3, 3], T[:, :3, 3])))) for T in (m.A, m.B))
-    obs = np.sqrt(max(np.linalg.eigvalsh(scatter)[0], 0.0))
+    obs = math.sqrt(max(float(np.linalg.eigvalsh(scatter)[0]), 0.0))
     diag = MotionDiagnostics(
         n_motions=int(M), n_rotating=int(rotating.sum()),
-        angle_min_deg=float(np.degrees(ta.min())), angle_median_deg=float(np.degrees(median(ta))),
-        angle_max_deg=float(np.degrees(ta.max())), axis_spread_deg=float(np.degrees(spread)),
+        angle_min_deg=math.degrees(t_min), angle_median_deg=math.degrees(t_median),
+        angle_max_deg=math.degrees(t_max), axis_spread_deg=math.degrees(float(spread)),
         max_axis_angle_deg=float(max_axis_angle),
         dominant_axis=axis.tolist(),
-        angle_mismatch_median_deg=float(np.degrees(median(mismatch))),
-        angle_mismatch_max_deg=float(np.degrees(mismatch.max())),
+        angle_mismatch_median_deg=math.degrees(median(mismatch)),
+        angle_mismatch_max_deg=math.degrees(float(mismatch.max())),
         translation_observability=float(obs),
     )
     if diag.axis_spread_deg < NEAR_PARALLEL_DEG and not single_axis:

@@ -339,6 +339,15 @@ def matrix_from_quat(q, *, scalar_first: bool = False) -> np.ndarray:
     hand-written one at every batch size on scipy 1.17 (``benchmarks/bench_rotation.py``).
     """
     q = np.asarray(q, dtype=float)
+    if q.shape == (4,) and np.isfinite(q).all() and q.any():
+        # one quaternion (a solver's X): the textbook formula on floats, without scipy's per-call
+        # overhead (tested against scipy)
+        w, x, y, z = q.tolist() if scalar_first else (q[3], q[0], q[1], q[2])
+        w, x, y, z = float(w), float(x), float(y), float(z)
+        n = 1.0 / (w * w + x * x + y * y + z * z)
+        return np.array([[1.0 - 2.0 * n * (y * y + z * z), 2.0 * n * (x * y - z * w), 2.0 * n * (x * z + y * w)],
+                         [2.0 * n * (x * y + z * w), 1.0 - 2.0 * n * (x * x + z * z), 2.0 * n * (y * z - x * w)],
+                         [2.0 * n * (x * z - y * w), 2.0 * n * (y * z + x * w), 1.0 - 2.0 * n * (x * x + y * y)]])
     R = Rotation.from_quat(q.reshape(-1, 4), scalar_first=scalar_first).as_matrix()
     return R.reshape(q.shape[:-1] + (3, 3))
 
