@@ -242,13 +242,11 @@ def sigma_min_G(motions: Motions, R_X: np.ndarray, *args) -> float:
     """
     if not isinstance(motions, Motions):
         motions, R_X = as_motions(motions, R_X), args[0]
-    qa, qb = motions.qa, motions.qb
-    na, nb = np.linalg.norm(qa[..., :3], axis=-1), np.linalg.norm(qb[..., :3], axis=-1)
-    keep = (na > 1e-9) & (nb > 1e-9)
-    if keep.sum() == 0:
+    qa, qb = motions.qa[..., :3], motions.qb[..., :3]
+    keep = (np.einsum("mi,mi->m", qa, qa) > 1e-18) & (np.einsum("mi,mi->m", qb, qb) > 1e-18)   # |v| > 1e-9
+    if not keep.any():
         return 0.0
-    kA = motions.axis_a[keep]
-    kB = motions.axis_b[keep]
+    kA, kB = (motions.axis_a, motions.axis_b) if keep.all() else (motions.axis_a[keep], motions.axis_b[keep])
     kB = kB * np.sign(np.einsum("mi,mi->m", kA, kB @ R_X.T) + 1e-300)[:, None]
     # G^T G = sum_m Omega(v_m)^T Omega(v_m) = sum_m (|v_m|^2 I - v_m v_m^T), v = kA + kB
     v = kA + kB
@@ -274,15 +272,23 @@ def _off_axis(R: np.ndarray, side: str, q: np.ndarray | None = None) -> tuple[fl
     or ``q_i m^*`` (left) are ``L q_i`` for a fixed 3 x 4 ``L``, so their scatter is ``L M L^T``.
     """
     q = se3.quat_from_matrix(R) if q is None else np.asarray(q, dtype=float)
-    M = q.T @ q
-    m = np.linalg.eigh(M)[1][:, -1]
-    mv, mw = m[:3], m[3]
+    Q, axis = _off_axes(q[None], (side,))
+    return float(Q[0]), axis[0]
+
+
+def _off_axes(q: np.ndarray, sides) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_off_axis` of several station sets at once: ``q`` ``(S, N, 4)``, one side per set."""
+    M = np.swapaxes(q, -1, -2) @ q
+    m = np.linalg.eigh(M)[1][..., -1]                                          # (S, 4)
+    mv, mw = m[:, :3], m[:, 3]
     # vec(m^* q) = (mw I - [mv]x) qv - qw mv;  vec(q m^*) = (mw I + [mv]x) qv - qw mv
-    L = np.empty((3, 4))
-    L[:, :3] = mw * np.eye(3) + (-1.0 if side == "right" else 1.0) * se3.skew(mv)
-    L[:, 3] = -mv
-    lam, vec = np.linalg.eigh(L @ M @ L.T)
-    return 4.0 * float(max(lam[0], 0.0) + max(lam[1], 0.0)), vec[:, -1]
+    sign = np.array([-1.0 if side == "right" else 1.0 for side in sides])
+    L = np.empty((len(sides), 3, 4))
+    L[:, :, :3] = mw[:, None, None] * np.eye(3) + sign[:, None, None] * se3.skew(mv)
+    L[:, :, 3] = -mv
+    lam, vec = np.linalg.eigh(L @ M @ np.swapaxes(L, -1, -2))
+    lam = np.maximum(lam, 0.0)
+    return 4.0 * (lam[:, 0] + lam[:, 1]), vec[:, :, -1]
 
 
 def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.ndarray, *,
@@ -327,11 +333,12 @@ def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.
     n = len(robot_R)
     df, dres = 2 * n - 4, 3 * n - 6
     q_robot, q_sensor = (None, None) if quats is None else quats
-    qa, axis = _off_axis(robot_R, "right", q_robot)
-    qb, _ = _off_axis(sensor_R, "left", q_sensor)
+    q_robot = se3.quat_from_matrix(robot_R) if q_robot is None else q_robot
+    q_sensor = se3.quat_from_matrix(sensor_R) if q_sensor is None else q_sensor
+    (qa, qb), (axis, _) = _off_axes(np.stack([q_robot, q_sensor]), ("right", "left"))
     s2 = float(np.sum(rot_residuals**2)) / dres
     axis = axis * np.sign(axis[np.argmax(np.abs(axis))])
-    q = min(qa, qb)
+    q = float(min(qa, qb))
     if df <= 0 or dres <= 0:
         return {"determined": True, "statistic": None, "threshold": None, "p_value": None, "dof": [df, dres],
                 "axis": axis.tolist()}
