@@ -301,6 +301,17 @@ def model_from_fit(base_T_gripper, cam_T_target, X, Z, *, setup: str, scale: flo
     and the REML information of the variance components ``theta`` of model ``kind`` (or a given
     ``noise``).  ``fixed (m, p)``: directions held at given values, as the refinement's
     ``fixed`` (:class:`Model`, ``basis``)."""
+    return _model_from_fit(base_T_gripper, cam_T_target, X, Z, setup=setup, scale=scale,
+                           estimate_scale=estimate_scale, kind=kind, theta=theta, noise=noise, source=source,
+                           information_only=information_only, fixed=fixed)[0]
+
+
+def _model_from_fit(base_T_gripper, cam_T_target, X, Z, *, setup: str, scale: float = 1.0,
+                    estimate_scale: bool = False, kind: str | None = None, theta=None, noise=None,
+                    source: str = "", information_only: bool = False, fixed=None):
+    """:func:`model_from_fit`, and what the leave-one-out test needs of the same stations (so that
+    it is not computed twice): ``(model, (J, r, S))`` with the full Jacobians ``J (N, 6, p)``, the
+    residuals ``r (N, 6)`` and the stations' noise covariances ``S (N, 6, 6)``."""
     from . import refinement as _refine
 
     G = np.asarray(base_T_gripper, float)
@@ -309,17 +320,17 @@ def model_from_fit(base_T_gripper, cam_T_target, X, Z, *, setup: str, scale: flo
     m = Model(X=np.asarray(X, float), Z=np.asarray(Z, float), scale=float(scale), setup=setup,
               estimate_scale=bool(estimate_scale), kind=kind, theta=None if theta is None else np.asarray(theta, float),
               noise=noise, cov=None, Hinv=None, F=None, A=None, active=None, dof=None, n_fit=n, source=source)
-    J, Jg, Js, r = m.jacobians(G, C)
+    J_all, Jg, Js, r = m.jacobians(G, C)
     from .refinement.solver import fixed_basis
 
     N = m.basis = fixed_basis(fixed, m.p)
-    if N is not None:
-        J = J @ N                                     # the estimated directions only
+    J = J_all if N is None else J_all @ N             # the estimated directions only
     Mk = m.components(Jg, Js)
     m.J_fit, m.Mk_fit = J, Mk
     S = m.station_cov(Jg, Js, Mk)
     W = _inv_spd(S, "calibration station")
-    H = np.einsum("nap,nab,nbq->pq", J, W, J)
+    pp = J.shape[-1]
+    H = J.reshape(6 * n, pp).T @ (W @ J).reshape(6 * n, pp)          # sum_n J_n^T W_n J_n
     try:
         Hinv = np.linalg.inv(H)
     except np.linalg.LinAlgError:
@@ -352,7 +363,7 @@ def model_from_fit(base_T_gripper, cam_T_target, X, Z, *, setup: str, scale: flo
             Wf = _inv_spd(np.tensordot(th, Mk, 1), "calibration station")
             m.F_test = _refine._reml_terms(Mk, J, Wf, np.ones(n))[0]
             m.theta_sim = th
-    return m
+    return m, (J_all, r, S)
 
 
 def model_of(calibration, *, noise=None) -> Model:
@@ -447,7 +458,9 @@ def _bounds(cov: np.ndarray, level: float, dof) -> tuple[np.ndarray, np.ndarray]
     per-station covariances ``cov`` ``(M, 6, 6)`` (:func:`handeye.result.norm_bound`)."""
     from .result import norm_bound
 
-    return np.degrees(norm_bound(cov[:, :3, :3], level, dof)), 1000.0 * norm_bound(cov[:, 3:, 3:], level, dof)
+    n = len(cov)
+    b = norm_bound(np.concatenate([cov[:, :3, :3], cov[:, 3:, 3:]]), level, dof)     # one call for both blocks
+    return np.degrees(b[:n]), 1000.0 * b[n:]
 
 
 def _verdict_words(p: float, level: float = ALPHA) -> str:
@@ -456,6 +469,11 @@ def _verdict_words(p: float, level: float = ALPHA) -> str:
     if p >= ALPHA_STRONG:
         return f"NOT consistent at the {100 * level:g} % level (p = {p:.3g})"
     return f"NOT consistent: clearly beyond the error bars (p = {p:.2g} < {ALPHA_STRONG:g})"
+
+
+def _floats(v) -> list:
+    """A list of Python floats (plain data for result files)."""
+    return np.asarray(v, float).tolist()
 
 
 def _errors(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -530,14 +548,14 @@ class Validation:
             "station_numbering": "1-based",
             "stations": [int(s) for s in self.stations],
             "rotation_deg": {"rms": rms_r, "max": float(self.rotation_deg.max()),
-                             "per_station": [float(v) for v in self.rotation_deg]},
+                             "per_station": _floats(self.rotation_deg)},
             "translation_mm": {"rms": rms_t, "max": float(self.translation_mm.max()),
-                               "per_station": [float(v) for v in self.translation_mm]},
-            "predicted_bound_95": {"rotation_deg": [float(v) for v in self.bound_rotation_deg],
-                                   "translation_mm": [float(v) for v in self.bound_translation_mm]},
-            "mahalanobis_squared": [float(v) for v in self.mahalanobis2],
-            "p_station": [float(v) for v in self.p_station],
-            "calibration_share_of_predicted_translation_variance": [float(v) for v in self.calibration_share],
+                               "per_station": _floats(self.translation_mm)},
+            "predicted_bound_95": {"rotation_deg": _floats(self.bound_rotation_deg),
+                                   "translation_mm": _floats(self.bound_translation_mm)},
+            "mahalanobis_squared": _floats(self.mahalanobis2),
+            "p_station": _floats(self.p_station),
+            "calibration_share_of_predicted_translation_variance": _floats(self.calibration_share),
             "test": {"description": self.test, "statistic": float(self.statistic), "dof": float(self.dof),
                      "dof_noise": None if self.dof_noise is None or not np.isfinite(self.dof_noise)
                      else float(self.dof_noise),
@@ -1140,8 +1158,6 @@ def cross_validate(calibration=None, *, model: Model | None = None, base_T_gripp
     was fitted on.  ``draws`` sets the simulated null distribution of the summed statistic
     (``seed`` makes it reproducible; the p-value's Monte Carlo error is 0.01 at 0.05 with 500 draws).
     """
-    from scipy.stats import chi2, f as fdist
-
     if model is None:
         if calibration is None:
             raise UsageError("cross_validate needs a calibration or a model")
@@ -1154,10 +1170,17 @@ def cross_validate(calibration=None, *, model: Model | None = None, base_T_gripp
     else:
         G, C = np.asarray(base_T_gripper, float), np.asarray(cam_T_target, float)
         idx = np.arange(len(G))
-    m = model
-    n = len(G)
-    J, Jg, Js, r = m.jacobians(G, C)
-    S = m.station_cov(Jg, Js)
+    J, Jg, Js, r = model.jacobians(G, C)
+    return _leave_one_out(model, J, r, model.station_cov(Jg, Js), idx, level, draws, seed)
+
+
+def _leave_one_out(m: Model, J, r, S, idx, level: float = ALPHA, draws: int = LOO_DRAWS, seed: int = 0) -> Validation:
+    """:func:`cross_validate` from the stations' Jacobians ``J (N, 6, p)`` (all parameters),
+    residuals ``r (N, 6)`` and noise covariances ``S (N, 6, 6)`` at the model's optimum;
+    ``idx`` their 0-based numbers."""
+    from scipy.special import chdtrc, fdtrc      # chi2.sf, f.sf without scipy.stats' overhead
+
+    n = len(J)
     V = J @ m.Hinv @ np.swapaxes(J, -1, -2)
     L = np.linalg.cholesky(S)
     Li = np.linalg.inv(L)
@@ -1174,7 +1197,7 @@ def cross_validate(calibration=None, *, model: Model | None = None, base_T_gripp
     ew = np.einsum("nik,nk->ni", U, np.where(live, u / denom, 0.0))
     e = (L @ ew[:, :, None])[:, :, 0]
     LU = L @ U
-    cov_e = np.einsum("nik,nk,njk->nij", LU, np.where(live, 1.0 / denom, 0.0), LU)
+    cov_e = (LU * np.where(live, 1.0 / denom, 0.0)[:, None, :]) @ np.swapaxes(LU, -1, -2)
     notes = []
     if m.dof is not None:
         dof = m.dof
@@ -1183,7 +1206,7 @@ def cross_validate(calibration=None, *, model: Model | None = None, base_T_gripp
         d2 = np.maximum(dof - k, 1)
         t = np.where(rest > 0, D * d2 / np.where(rest > 0, rest, 1.0), T_CAP)
         t = np.minimum(t, T_CAP)        # one station holding all the residual: beyond any bound
-        p_st = fdist.sf(t / np.maximum(k, 1), np.maximum(k, 1), d2)
+        p_st = fdtrc(np.maximum(k, 1), d2, t / np.maximum(k, 1))
         T_obs = float(np.sum(t))
         T_sim = _loo_null(J, Li, h, U, dof, draws, seed)
         p = float((1 + np.sum(T_sim >= T_obs)) / (1 + len(T_sim)))
@@ -1197,7 +1220,7 @@ def cross_validate(calibration=None, *, model: Model | None = None, base_T_gripp
                          "leave-one-out test detects gross problems (an outlier station, a noise model of the "
                          "wrong shape), not small ones")
     else:
-        p_st = chi2.sf(D, np.maximum(k, 1))
+        p_st = chdtrc(np.maximum(k, 1), D)
         stat = float(np.sum(D))
         T_sim = _loo_null(J, Li, h, U, None, draws, seed)
         p = float((1 + np.sum(T_sim >= stat)) / (1 + len(T_sim)))
@@ -1223,41 +1246,72 @@ def cross_validation_of_fit(base_T_gripper, cam_T_target, rf, *, setup: str, noi
     n = len(base_T_gripper)
     if n > LOO_MAX_STATIONS:
         return {"skipped": f"{n} stations (more than {LOO_MAX_STATIONS}); handeye.robust tests stations at that size"}
-    m = model_from_fit(base_T_gripper, cam_T_target, rf.X, rf.Z, setup=setup, scale=rf.scale,
-                       estimate_scale=rf.scale_std is not None, kind=rf.kind, theta=rf.theta,
-                       noise=noise if rf.kind is None else None, information_only=True, fixed=fixed)
-    cv = cross_validate(model=m, base_T_gripper=base_T_gripper, cam_T_target=cam_T_target, level=level)
-    if stations is not None:
-        cv.stations = [int(i) + 1 for i in stations]
+    G, C = np.asarray(base_T_gripper, float), np.asarray(cam_T_target, float)
+    m, (J, r, S) = _model_from_fit(G, C, rf.X, rf.Z, setup=setup, scale=rf.scale,
+                                   estimate_scale=rf.scale_std is not None, kind=rf.kind, theta=rf.theta,
+                                   noise=noise if rf.kind is None else None, information_only=True, fixed=fixed)
+    cv = _leave_one_out(m, J, r, S, np.arange(n) if stations is None else np.asarray(stations), level)
     return cv.to_dict()
+
+
+#: The leave-one-out null's standard normal draws depend on (seed, draws, stations) only, not on the
+#: data: the last LOO_Z_ENTRIES of at most LOO_Z_BYTES each are kept for repeated calibrations of
+#: the same size (the draws are those a fresh generator gives, bit for bit).
+LOO_Z_BYTES = 1_600_000
+#: Numbers per block of the leave-one-out null's draws (bounds the memory).
+LOO_BLOCK = 1_000_000
+LOO_Z_ENTRIES = 4
+_loo_z: dict = {}
+
+
+def _loo_normals(seed: int, draws: int, width: int) -> np.ndarray:
+    """``default_rng(seed).standard_normal((draws, width))``, kept when small (read-only)."""
+    key = (int(seed), int(draws), int(width))
+    z = _loo_z.get(key)
+    if z is None:
+        z = np.random.default_rng(seed).standard_normal((draws, width))
+        if z.nbytes <= LOO_Z_BYTES:
+            z.flags.writeable = False
+            while len(_loo_z) >= LOO_Z_ENTRIES:
+                _loo_z.pop(next(iter(_loo_z)))
+            _loo_z[key] = z
+    return z
 
 
 def _loo_null(J, Li, h, U, dof, draws, seed) -> np.ndarray:
     """Simulated null distribution of the summed leave-one-out statistic: whitened residuals
     ``w = (I - Pi) z`` of the linearized model (``Pi`` the hat matrix of the whitened Jacobian,
     ``z`` standard normal), with the stations' leverages ``h`` and directions ``U``; the noise
-    level is re-estimated in every draw when ``dof`` is given (as it was from the data)."""
+    level is re-estimated in every draw when ``dof`` is given (as it was from the data).
+
+    ``w`` is never formed: with ``Pi = Q Q^T`` (``Q`` an orthonormal basis of the whitened
+    Jacobian, ``Q_n`` its rows of station n), station n's rotated residual is ``U_n^T w_n = U_n^T
+    z_n - (U_n^T Q_n) (Q^T z)`` and ``|w|^2 = |z|^2 - |Q^T z|^2``: per block of draws two matrix
+    products, the same draws ``z`` as drawn row by row from ``default_rng(seed)``."""
     n, _, p = J.shape
     Qb, _ = np.linalg.qr((Li @ J).reshape(6 * n, p))
-    rng = np.random.default_rng(seed)
     draws = int(max(200, min(draws, 2e7 // max(6 * n, 1))))
     live = h < 1.0 - 1e-6
     inv_den = np.where(live, 1.0 / np.where(live, 1.0 - h, 1.0), 0.0)
     k = live.sum(1)
+    Us = U * np.sqrt(inv_den)[:, None, :]                         # U_n diag(1 / (1 - h_n))^(1/2)
+    QU = np.swapaxes(Qb.reshape(n, 6, p), 1, 2) @ Us              # (n, p, 6): Q_n^T U_n (scaled)
+    d2 = None if dof is None else np.maximum(dof - k, 1)[None]
     out = np.empty(draws)
-    step = max(1, int(1e6 // (6 * n)))
+    step = max(1, int(LOO_BLOCK // (6 * n)))
+    rng = None if draws <= step else np.random.default_rng(seed)
     for a in range(0, draws, step):                   # blocks of draws bound the memory
         b = min(draws, a + step)
-        z = rng.standard_normal((b - a, 6 * n))
-        # einsum, not BLAS: these small products are slower through a threaded BLAS on a busy machine
-        w = z - np.einsum("tp,kp->tk", np.einsum("tk,kp->tp", z, Qb), Qb)
-        u = np.matmul(w.reshape(b - a, n, 1, 6), U[None])[:, :, 0, :]      # U_n^T w_n per station
-        D = np.einsum("tni,ni->tn", u * u, inv_den)
+        z = _loo_normals(seed, draws, 6 * n) if rng is None else rng.standard_normal((b - a, 6 * n))
+        c = z @ Qb                                                               # Q^T z per draw
+        u = np.swapaxes(z.reshape(b - a, n, 6), 0, 1) @ Us                   # (n, draws, 6): z_n^T U_n
+        u -= c @ QU                                                              # - (Q^T z)^T Q_n^T U_n
+        D = np.einsum("ntj,ntj->tn", u, u)
         if dof is None:
             out[a:b] = D.sum(1)
             continue
-        rest = np.sum(w ** 2, axis=1)[:, None] - D
-        t = np.where(rest > 0, D * np.maximum(dof - k, 1)[None] / np.where(rest > 0, rest, 1.0), T_CAP)
+        rest = (np.einsum("tk,tk->t", z, z) - np.einsum("tp,tp->t", c, c))[:, None] - D
+        t = np.where(rest > 0, D * d2 / np.where(rest > 0, rest, 1.0), T_CAP)
         out[a:b] = np.minimum(t, T_CAP).sum(1)
     return out
 

@@ -1,0 +1,168 @@
+"""Laws of the fast leave-one-out cross-validation (issue 14): every vectorized or shared step of
+:mod:`handeye.validation` equals the explicit computation it replaces, on calibrations of both
+setups, with the noise estimated and given, over several seeds."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from conftest import seeded
+
+import handeye
+from handeye import refinement as refine
+from handeye import simulate
+from handeye import validation as V
+from handeye.result import norm_bound
+
+SR, ST = np.radians(0.05), 0.0003
+NOISE = refine.Noise(robot_rot=np.radians(0.03), robot_trans=5e-4, sensor_rot=SR, sensor_trans=ST)
+
+
+def _stations(rng, n, setup):
+    st = simulate.stations(rng, n, setup=setup)
+    return simulate.add_pnp_noise(rng, st, sensor_rot=SR, sensor_trans=ST, robot_rot=np.radians(0.03),
+                                  robot_trans=5e-4)
+
+
+def _fit(rng, n, setup, given):
+    """A refined fit, its model (information only, as calibrate builds it) and its stations' parts."""
+    st = _stations(rng, n, setup)
+    G, C = st.base_T_gripper, st.cam_T_target
+    rf = refine.refine(G, C, st.X, st.Z, setup=setup, noise=NOISE if given else "auto")
+    m, parts = V._model_from_fit(G, C, rf.X, rf.Z, setup=setup, scale=rf.scale, kind=rf.kind, theta=rf.theta,
+                                 noise=NOISE if given else None, information_only=True)
+    return G, C, rf, m, parts
+
+
+def _explicit_loo_null(J, Li, h, U, dof, draws, seed):
+    """The simulated leave-one-out null as first written: w = (I - Pi) z formed per draw, with the
+    hat matrix Pi of the whitened Jacobian built explicitly (not from a QR factor)."""
+    n, _, p = J.shape
+    Jw = (Li @ J).reshape(6 * n, p)
+    Pi = Jw @ np.linalg.pinv(Jw)
+    z = np.random.default_rng(seed).standard_normal((draws, 6 * n))
+    w = z - z @ Pi.T
+    live = h < 1.0 - 1e-6
+    inv_den = np.where(live, 1.0 / np.where(live, 1.0 - h, 1.0), 0.0)
+    k = live.sum(1)
+    out = np.empty(draws)
+    for t in range(draws):
+        D = np.array([np.sum(inv_den[i] * (U[i].T @ w[t, 6 * i:6 * i + 6]) ** 2) for i in range(n)])
+        if dof is None:
+            out[t] = D.sum()
+            continue
+        rest = np.sum(w[t] ** 2) - D
+        tt = np.where(rest > 0, D * np.maximum(dof - k, 1) / np.where(rest > 0, rest, 1.0), V.T_CAP)
+        out[t] = np.minimum(tt, V.T_CAP).sum()
+    return out
+
+
+def _whitened(m, parts):
+    J, r, S = parts
+    L = np.linalg.cholesky(S)
+    Li = np.linalg.inv(L)
+    Vw = Li @ (J @ m.Hinv @ np.swapaxes(J, -1, -2)) @ np.swapaxes(Li, -1, -2)
+    h, U = np.linalg.eigh(0.5 * (Vw + np.swapaxes(Vw, -1, -2)))
+    return J, Li, h, U
+
+
+@pytest.mark.parametrize("setup", ["eye_in_hand", "eye_to_hand"])
+@pytest.mark.parametrize("given", [False, True])
+def test_loo_null_equals_explicit_projection(setup, given):
+    """The null distribution from two matrix products per block of draws equals the explicit
+    projection of every draw (same draws, to rounding), with the level estimated and given."""
+    rng = seeded(401)
+    for n in (6, 11):
+        _, _, _, m, parts = _fit(rng, n, setup, given)
+        J, Li, h, U = _whitened(m, parts)
+        seed = int(rng.integers(1 << 30))
+        fast = V._loo_null(J, Li, h, U, m.dof, 250, seed)
+        slow = _explicit_loo_null(J, Li, h, U, m.dof, 250, seed)
+        np.testing.assert_allclose(fast, slow, rtol=1e-10)
+        assert (m.dof is None) == given
+
+
+def test_loo_null_blocks_and_kept_draws_are_the_fresh_generators(monkeypatch):
+    """The kept standard normal draws are those of a fresh generator (read-only, so that no caller
+    can change them), and the null computed in many blocks of draws equals the one-block null."""
+    rng = seeded(402)
+    _, _, _, m, parts = _fit(rng, 7, "eye_in_hand", False)
+    J, Li, h, U = _whitened(m, parts)
+    seed = int(rng.integers(1 << 30))
+    z = V._loo_normals(seed, 300, 42)
+    np.testing.assert_array_equal(z, np.random.default_rng(seed).standard_normal((300, 42)))
+    assert V._loo_normals(seed, 300, 42) is z and not z.flags.writeable
+    with pytest.raises(ValueError):
+        z[0, 0] = 1.0
+    one = V._loo_null(J, Li, h, U, m.dof, 300, seed)
+    old = V._loo_z.copy()
+    try:
+        V._loo_z.clear()
+        again = V._loo_null(J, Li, h, U, m.dof, 300, seed)
+    finally:
+        V._loo_z.clear()
+        V._loo_z.update(old)
+    np.testing.assert_array_equal(one, again)
+    # many blocks of 37 draws (drawn one block after the other from one generator)
+    monkeypatch.setattr(V, "LOO_BLOCK", 37 * 42)
+    many = V._loo_null(J, Li, h, U, m.dof, 300, seed)
+    np.testing.assert_allclose(many, one, rtol=1e-12)
+
+
+@pytest.mark.parametrize("setup", ["eye_in_hand", "eye_to_hand"])
+def test_cross_validation_of_fit_equals_cross_validate(setup):
+    """calibrate's cross-validation (the model's own Jacobians and residuals reused) equals
+    cross_validate on the model rebuilt from the stations, exactly, with the noise estimated and
+    given; and the robust calibrations' numbering of their inliers is kept."""
+    rng = seeded(403)
+    for given in (False, True):
+        for n in (6, 9):
+            G, C, rf, m, _ = _fit(rng, n, setup, given)
+            stations = np.sort(rng.choice(3 * n, n, replace=False))
+            got = V.cross_validation_of_fit(G, C, rf, setup=setup, noise=NOISE if given else None, stations=stations)
+            m2 = V.model_from_fit(G, C, rf.X, rf.Z, setup=setup, scale=rf.scale, kind=rf.kind, theta=rf.theta,
+                                  noise=NOISE if given else None, information_only=True)
+            want = V.cross_validate(model=m2, base_T_gripper=G, cam_T_target=C).to_dict()
+            want["stations"] = [int(i) + 1 for i in stations]
+            assert got == want
+
+
+def test_model_information_equals_explicit_sum():
+    """The information of model_from_fit (one matrix product) equals sum_n J_n^T S_n^-1 J_n."""
+    rng = seeded(404)
+    for setup in ("eye_in_hand", "eye_to_hand"):
+        _, _, _, m, (J, r, S) = _fit(rng, 8, setup, False)
+        H = sum(J[i].T @ np.linalg.inv(S[i]) @ J[i] for i in range(len(J)))
+        np.testing.assert_allclose(np.linalg.inv(m.Hinv), H, rtol=1e-8, atol=1e-8 * np.abs(H).max())
+        np.testing.assert_allclose(m.Hinv, np.linalg.inv(H), rtol=1e-7, atol=1e-10 * np.abs(m.Hinv).max())
+
+
+def test_bounds_of_both_blocks_in_one_call():
+    """_bounds computes the rotation and translation bounds in one call: equal to one call each."""
+    rng = seeded(405)
+    for dof in (None, 7, 40):
+        A = rng.normal(size=(9, 6, 6))
+        cov = A @ np.swapaxes(A, 1, 2) * np.r_[[1e-6] * 3, [1e-8] * 3]
+        br, bt = V._bounds(cov, 0.95, dof)
+        np.testing.assert_array_equal(br, np.degrees(norm_bound(cov[:, :3, :3], 0.95, dof)))
+        np.testing.assert_array_equal(bt, 1000.0 * norm_bound(cov[:, 3:, 3:], 0.95, dof))
+
+
+def test_calibrate_cross_validation_reproducible_and_seeded():
+    """The cross-validation a calibration carries is a function of its data (the null's draws
+    are seeded), identical on a second call with its draws kept or drawn anew."""
+    rng = seeded(406)
+    st = _stations(rng, 10, "eye_in_hand")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = handeye.calibrate(st.base_T_gripper, st.cam_T_target).cross_validation
+        old = V._loo_z.copy()
+        V._loo_z.clear()
+        try:
+            b = handeye.calibrate(st.base_T_gripper, st.cam_T_target).cross_validation
+        finally:
+            V._loo_z.clear()
+            V._loo_z.update(old)
+    assert a == b
