@@ -94,7 +94,8 @@ def rates(rows: list, key: str) -> tuple[float, float]:
 
 
 def timing(reps: int) -> list:
-    """Default calibrate with and without the leave-one-out cross-validation, interleaved."""
+    """Default calibrate with and without the leave-one-out cross-validation, interleaved (the
+    result's ``cross_validation`` read in both: it is computed when first read)."""
     out = []
     real = V.cross_validation_of_fit
     for n in (10, 20):
@@ -104,11 +105,11 @@ def timing(reps: int) -> list:
         for _ in range(reps):
             V.cross_validation_of_fit = real
             t = time.perf_counter()
-            handeye.calibrate(st.base_T_gripper, st.cam_T_target)
+            handeye.calibrate(st.base_T_gripper, st.cam_T_target).cross_validation
             t_on.append(time.perf_counter() - t)
             V.cross_validation_of_fit = lambda *a, **k: None
             t = time.perf_counter()
-            handeye.calibrate(st.base_T_gripper, st.cam_T_target)
+            handeye.calibrate(st.base_T_gripper, st.cam_T_target).cross_validation
             t_off.append(time.perf_counter() - t)
         V.cross_validation_of_fit = real
         out.append([n, 1e3 * float(np.median(t_off)), 1e3 * float(np.median(t_on)),

@@ -272,7 +272,8 @@ def calibrate(
         # from the others by the deletion identities, no refit
         from . import validation as _validate
 
-        extra["cross_validation"] = _validate.cross_validation_of_fit(
+        # (computed when first read, from copies taken now: handeye.result.Deferred)
+        extra["cross_validation"] = _validate.deferred_cross_validation(
             G[inl], C[inl], rf, setup=setup, noise=noise.subset(inl) if noise.given else None,
             stations=np.flatnonzero(inl),
             fixed=fit["fixed"](13 if rf.scale_std is not None else 12) if fit.get("fixed") else None)

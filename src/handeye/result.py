@@ -228,6 +228,43 @@ def samples_dict(base_T_gripper: np.ndarray, cam_T_target: np.ndarray) -> dict:
             "cam_T_target": rows(cam_T_target)}
 
 
+class Deferred:
+    """A section of a result computed when it is first read: ``fn(*args, **kwargs)``, once.
+
+    :func:`handeye.calibrate` defers its leave-one-out cross-validation this way: reading
+    ``result.cross_validation`` (or the summary, the result file, the report) computes it from
+    copies of what it needs taken at calibration time, so that it is the same number as computed
+    at once; a calibration whose cross-validation is never read does not pay for it.
+    """
+
+    __slots__ = ("fn", "args", "kwargs")
+
+    def __init__(self, fn, *args, **kwargs):
+        self.fn, self.args, self.kwargs = fn, args, kwargs
+
+    def __call__(self):
+        return self.fn(*self.args, **self.kwargs)
+
+
+class _DeferredField:
+    """A dataclass field that may be given a :class:`Deferred`: evaluated on first read, then kept."""
+
+    def __set_name__(self, owner, name):
+        self.slot = "_deferred_" + name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return None                         # the field's default
+        v = obj.__dict__.get(self.slot)
+        if isinstance(v, Deferred):
+            v = v()
+            obj.__dict__[self.slot] = v
+        return v
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.slot] = value
+
+
 @dataclass
 class Calibration:
     """Result of :func:`handeye.calibrate`.
@@ -287,8 +324,9 @@ class Calibration:
     inliers: np.ndarray | None = None
     rejected: list | None = None
     #: Leave-one-out cross-validation (:func:`handeye.validation.cross_validate`, plain data:
-    #: per-station prediction errors and bounds, the test and its verdict), or None.
-    cross_validation: dict | None = None
+    #: per-station prediction errors and bounds, the test and its verdict), or None; computed
+    #: when first read (:class:`Deferred`).
+    cross_validation: dict | None = _DeferredField()
     given: dict | None = None
 
     #: How a refined result was refined (the summary's and the result file's wording).
@@ -298,6 +336,11 @@ class Calibration:
     def frames(self) -> dict:
         """``{"X": (parent, child), "Z": (parent, child)}`` for this setup."""
         return FRAMES[self.setup]
+
+    def __getstate__(self):
+        # pickle and copy hold the computed sections, not their deferred computation
+        self.cross_validation
+        return self.__dict__
 
     def to_dict(self) -> dict:
         """Plain-data form (what the YAML/JSON result file holds)."""

@@ -1254,6 +1254,24 @@ def cross_validation_of_fit(base_T_gripper, cam_T_target, rf, *, setup: str, noi
     return cv.to_dict()
 
 
+def deferred_cross_validation(base_T_gripper, cam_T_target, rf, **kwargs):
+    """:func:`cross_validation_of_fit`, computed when the result's ``cross_validation`` is first
+    read (:class:`handeye.result.Deferred`), from copies of the stations and of the fit's X, Z,
+    scale and noise components taken now (so that changing the arrays afterwards changes
+    nothing); beyond LOO_MAX_STATIONS its note at once."""
+    import types
+
+    from .result import Deferred
+
+    if len(base_T_gripper) > LOO_MAX_STATIONS:
+        return cross_validation_of_fit(base_T_gripper, cam_T_target, rf, **kwargs)
+    fit = types.SimpleNamespace(X=np.array(rf.X, float), Z=np.array(rf.Z, float), scale=rf.scale,
+                                scale_std=rf.scale_std, kind=rf.kind,
+                                theta=None if rf.theta is None else np.array(rf.theta, float))
+    kw = {k: (np.array(v) if isinstance(v, np.ndarray) else v) for k, v in kwargs.items()}
+    return Deferred(cross_validation_of_fit, np.array(base_T_gripper, float), np.array(cam_T_target, float), fit, **kw)
+
+
 #: The leave-one-out null's standard normal draws depend on (seed, draws, stations) only, not on the
 #: data: the last LOO_Z_ENTRIES of at most LOO_Z_BYTES each are kept for repeated calibrations of
 #: the same size (the draws are those a fresh generator gives, bit for bit).
