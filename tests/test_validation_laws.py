@@ -166,3 +166,36 @@ def test_calibrate_cross_validation_reproducible_and_seeded():
             V._loo_z.clear()
             V._loo_z.update(old)
     assert a == b
+
+
+@pytest.mark.parametrize("setup", ["eye_in_hand", "eye_to_hand"])
+def test_target_moved_fit_equals_explicit_gls(setup):
+    """validate(target_moved=True): the re-fitted target pose and Q equal the generalized least
+    squares with V = blockdiag(S_j) + J Sigma J^T formed explicitly (the Woodbury factor is
+    computed once, in _prediction_statistic)."""
+    from scipy.linalg import block_diag
+
+    rng = seeded(407)
+    for given in (False, True):
+        st = _stations(rng, 8, setup)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            cal = handeye.calibrate(st.base_T_gripper, st.cam_T_target, setup=setup, **({"noise": NOISE} if given else {}))
+        new = simulate.add_pnp_noise(
+            rng, simulate.stations(rng, 5, X=st.X, Z=st.Z, setup=setup), sensor_rot=SR, sensor_trans=ST)
+        m = V.model_of(cal, noise=NOISE if given else None)
+        v = V.validate(None, new.base_T_gripper, new.cam_T_target, model=m, target_moved=True, draws=0)
+        J, Jg, Js, r = m.jacobians(new.base_T_gripper, new.cam_T_target)
+        S = m.station_cov(Jg, Js)
+        keep = np.r_[np.ones(6, bool), np.zeros(6, bool), np.ones(m.p - 12, bool)]
+        Jk = J[:, :, keep].reshape(30, -1)
+        Vfull = block_diag(*S) + Jk @ m.cov[np.ix_(keep, keep)] @ Jk.T
+        L = J[:, :, 6:12].reshape(30, 6)
+        Wi = np.linalg.inv(Vfull)
+        dz = -np.linalg.solve(L.T @ Wi @ L, L.T @ Wi @ r.ravel())
+        Z_new = np.array(m.Z)
+        Z_new[:3, :3] = handeye.se3.exp_so3(dz[:3]) @ m.Z[:3, :3]
+        Z_new[:3, 3] = m.Z[:3, 3] + dz[3:]
+        np.testing.assert_allclose(v.Z_new, Z_new, rtol=0, atol=1e-12)
+        res = r.ravel() + L @ dz
+        assert v.statistic == pytest.approx(float(res @ Wi @ res), rel=1e-8)

@@ -649,23 +649,6 @@ class Validation:
         return "\n".join(lines)
 
 
-def _woodbury_parts(Sinv, J, Sigma):
-    """``Hn = sum J^T S^-1 J``, ``K = (Sigma^-1 + Hn)^-1`` for ``V = S + J Sigma J^T``."""
-    Hn = np.einsum("map,mab,mbq->pq", J, Sinv, J)
-    L = _sqrt_psd(Sigma)
-    # (Sigma^-1 + Hn)^-1 = L (I + L^T Hn L)^-1 L^T, stable for a singular Sigma (given values)
-    inner = np.eye(len(Sigma)) + L.T @ Hn @ L
-    K = L @ np.linalg.solve(inner, L.T)
-    return Hn, 0.5 * (K + K.T)
-
-
-def _vinv_apply(Sinv, J, K, Y):
-    """``V^-1 Y`` for stacked blocks ``Y (M, 6, q)``."""
-    SY = Sinv @ Y
-    t = np.einsum("map,maq->pq", J, SY)
-    return SY - Sinv @ (J @ (K @ t))[...]
-
-
 def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_moved: bool = False,
              level: float = ALPHA, model: Model | None = None, draws: int = NULL_DRAWS, seed: int = 0) -> Validation:
     """Predict new stations from a calibration and test the prediction errors against the error
@@ -722,8 +705,9 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
     Sig = m.cov[np.ix_(keep, keep)]
     Lz = J[:, :, 6:12] if target_moved else None
     Dk = _tested_directions(m, keep)
-    Hn, K = _woodbury_parts(Sinv, Jk, Sig)
-    Q, T, A_pinv, g, rank = (v[0] for v in _prediction_statistic(r[None], Sinv[None], Jk, Sig[None], Lz, Dk))
+    fitted = {}
+    Q, T, A_pinv, g, rank = (v[0] for v in _prediction_statistic(r[None], Sinv[None], Jk, Sig[None], Lz, Dk,
+                                                                   fitted=fitted))
     Q, T = float(Q), float(T)
     dofQ = 6 * M - (6 if target_moved else 0)
     dofT = int(min(rank, dofQ))
@@ -735,10 +719,9 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
     if target_moved:
         # the target pose re-fitted from the new stations (generalized least squares in the
         # linearized model r + L delta, L = dr/dZ): Q is then minimized over Z
-        U = _vinv_apply(Sinv, Jk, K, Lz)                               # V^-1 L  (M, 6, 6)
-        Lam_inv = np.linalg.inv(np.einsum("map,maq->pq", Lz, U))
-        b = np.einsum("map,ma->p", U, r)                               # L^T V^-1 r
-        dz = -Lam_inv @ b
+        # (L^T V^-1 L and L^T V^-1 r as _prediction_statistic computed them)
+        Lam_inv = np.linalg.inv(fitted["Lam"][0])
+        dz = -Lam_inv @ fitted["bz"][0]
         r = r + (Lz @ dz)
         Z_new = _retract(m.Z, dz)
         notes.append("the target was moved: its pose was re-estimated from the new stations and X alone is tested")
@@ -1058,7 +1041,7 @@ def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, s
     return Q, T, pQ, pT, p, draws
 
 
-def _prediction_statistic(r, Sinv, J, Sig, Lz=None, D=None):
+def _prediction_statistic(r, Sinv, J, Sig, Lz=None, D=None, fitted: dict | None = None):
     """The two statistics of new stations, for a batch: ``r (B, M, 6)``, ``Sinv (B, M, 6, 6)``,
     ``J (M, 6, q)``, ``Sig (B, q, q)`` (Woodbury, V never formed); with ``Lz (M, 6, 6)`` both are
     minimized over a re-estimated target pose (the target moved).
@@ -1075,6 +1058,8 @@ def _prediction_statistic(r, Sinv, J, Sig, Lz=None, D=None):
     (q, r)``: T tests the changes ``delta = D u`` only (the estimated directions when values
     were given; ``A_pinv`` is then ``D (D^T A D)^+ D^T``).  ``Sig`` may be singular (zero along
     given directions): ``K = (Sig^-1 + Hn)^-1 = L (I + L^T Hn L)^-1 L^T`` with ``L L^T = Sig``.
+    With Lz, ``fitted`` (a dict) receives ``Lam = L^T V^-1 L`` and ``bz = L^T V^-1 r`` (the target
+    pose's generalized least squares of :func:`validate`).
     """
     SJ = Sinv @ J[None]                                                    # (B, M, 6, q)
     Hn = np.einsum("maq,bmar->bqr", J, SJ)
@@ -1094,6 +1079,8 @@ def _prediction_statistic(r, Sinv, J, Sig, Lz=None, D=None):
         U = vinv(np.broadcast_to(Lz, (len(r),) + Lz.shape))
         Lam = np.einsum("map,bmaq->bpq", Lz, U)
         bz = np.einsum("bmap,bma->bp", U, r)
+        if fitted is not None:
+            fitted.update(Lam=Lam, bz=bz)
         Q = Q - np.einsum("bp,bp->b", bz, np.linalg.solve(Lam, bz[..., None])[..., 0])
         Bz = np.einsum("maq,bmap->bqp", J, U)                              # J^T V^-1 L
         A = A - Bz @ np.linalg.solve(Lam, np.swapaxes(Bz, 1, 2))
