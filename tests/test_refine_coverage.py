@@ -181,8 +181,15 @@ def test_column_form_of_the_reml_terms_equals_the_component_matrices(kind, rng, 
     np.testing.assert_allclose(R.variance.component_covariance(theta, E, Jall), S, rtol=1e-12, atol=1e-12 * np.abs(S).max())
     W, w = np.linalg.inv(S), rng.uniform(0.5, 1.0, len(J))
     monkeypatch.setattr(R.variance, "TERMS_BLOCK", 5)        # several blocks
-    for a, b in zip(R._reml_terms(Mk, J, W, w, with_B=True), R.variance._reml_terms_columns(E, Jall, J, W, w, with_B=True)):
+    F, A, Hinv, B = R._reml_terms(Mk, J, W, w, with_B=True)
+    for a, b in zip((F, A, Hinv), R.variance._reml_terms_columns(E, Jall, J, W, w)):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-11 * np.abs(a).max())
+    # B only enters Kenward-Roger contracted with the weights of the components, never formed
+    Wt = rng.normal(size=(len(E), len(E)))
+    Wt = Wt @ Wt.T
+    want = np.einsum("kl,klpq->pq", Wt, B)
+    np.testing.assert_allclose(R.variance.kenward_roger_sum(E, Jall, J, W, w, Wt), want, rtol=0,
+                               atol=1e-11 * np.abs(want).max())
 
 
 def _linearized_reml(rng, n, kind="auto"):

@@ -34,6 +34,8 @@ built from them.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import se3
@@ -47,6 +49,18 @@ def station_residuals(base_T_gripper, cam_T_target, X, Z, *, setup: str = "eye_i
     return _residuals(P, C, X, Z, scale)[0]
 
 
+def _log_so3(R: np.ndarray) -> np.ndarray:
+    """``Log`` of rotations ``(N, 3, 3)`` through their unit quaternions (:func:`handeye.se3.quat_from_matrix`,
+    Shepperd's method, accurate at every angle): ``phi = 2 atan2(|v|, w) v / |v|`` with ``w >= 0``.
+    The refinement's own (a handful of array operations where scipy's conversion costs a hundred
+    microseconds per call); it agrees with :func:`handeye.se3.log_so3` to rounding (tested)."""
+    q = se3.quat_from_matrix(R)
+    v, qw = q[:, :3], q[:, 3]
+    nv = np.sqrt(np.sum(v * v, -1))
+    zero = nv == 0.0
+    return v * np.where(zero, 2.0 / np.where(zero, qw, 1.0), 2.0 * np.arctan2(nv, qw) / np.where(zero, 1.0, nv))[:, None]
+
+
 def _residuals(P, C, X, Z, s):
     """Residuals (2) with the intermediate ``phi``, ``q``, ``t_Zi``, ``R_P R_X`` reused by (3), (4)."""
     RX, tX, RZ, tZ = X[:3, :3], X[:3, 3], Z[:3, :3], Z[:3, 3]
@@ -54,8 +68,7 @@ def _residuals(P, C, X, Z, s):
     q = (s * C[:, :3, 3]) @ RX.T + tX                 # X @ S(C) translation, in the gripper frame
     tZi = (RP @ q[:, :, None])[:, :, 0] + tP
     RPX = RP @ RX
-    RZi = RPX @ C[:, :3, :3]
-    phi = se3.log_so3(RZi @ RZ.T)
+    phi = _log_so3(RPX @ (C[:, :3, :3] @ RZ.T))
     return np.concatenate([phi, tZi - tZ], -1), phi, q, tZi, RPX
 
 
@@ -86,8 +99,9 @@ def _jacobians(P, C, X, Z, s, setup, estimate_scale, cache=None, stacked=False):
     n = len(P)
     RP = P[:, :3, :3]
     Jli = se3.left_jacobian_inv_so3(phi)
+    JliRP = Jli @ RP
     J = np.zeros((n, 6, 13 if estimate_scale else 12))
-    J[:, :3, 0:3] = Jli @ RP
+    J[:, :3, 0:3] = JliRP
     J[:, 3:, 0:3] = -RP @ se3.skew(q - X[:3, 3])
     J[:, 3:, 3:6] = RP
     J[:, :3, 6:9] = -np.swapaxes(Jli, -1, -2)
@@ -97,7 +111,7 @@ def _jacobians(P, C, X, Z, s, setup, estimate_scale, cache=None, stacked=False):
     Jn = np.zeros((n, 6, 12))
     Jg, Js = Jn[:, :, :6], Jn[:, :, 6:]
     if setup == "eye_in_hand":
-        Jg[:, :3, :3] = Jli @ RP
+        Jg[:, :3, :3] = JliRP
         Jg[:, 3:, :3] = -RP @ se3.skew(q)
         Jg[:, 3:, 3:] = np.eye(3)
     else:
@@ -111,13 +125,34 @@ def _jacobians(P, C, X, Z, s, setup, estimate_scale, cache=None, stacked=False):
     return J, np.ascontiguousarray(Jg), np.ascontiguousarray(Js), r
 
 
+def _model(P, C, X, Z, s, setup, estimate_scale):
+    """``(J, J_all, r)`` of :func:`_jacobians` (``stacked``): the refinement's one evaluation of the
+    model per iteration; on many stations the compiled kernel of :mod:`handeye.refinement._kernels`
+    (the same formulas (2)-(4), station by station)."""
+    from . import _kernels
+
+    if _kernels.use_numba(len(P)):
+        return _kernels.model(P, C, X, Z, s, setup, estimate_scale)
+    return _jacobians(P, C, X, Z, s, setup, estimate_scale, stacked=True)
+
+
 def _quad(r: np.ndarray, P: np.ndarray) -> np.ndarray:
     """``r_i^T P_i r_i`` ``(N,)``."""
     return np.sum(r * (P @ r[:, :, None])[:, :, 0], axis=-1)
 
 
 def _retract(T: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """``R <- Exp(d[:3]) R``, ``t <- t + d[3:6]``: Rodrigues' formula
+    ``Exp(u) = I + sin(a)/a [u]x + (1 - cos a)/a^2 [u]x^2`` (``a = |u|``, with
+    ``1 - cos a = 2 sin^2(a/2)``, exact at small angles) on one 3-vector, in scalar arithmetic."""
+    x, y, z = float(d[0]), float(d[1]), float(d[2])
+    a = math.sqrt(x * x + y * y + z * z)
+    if a < 1e-8:
+        s1, s2 = 1.0 - a * a / 6.0, 0.5 - a * a / 24.0
+    else:
+        s1, s2 = math.sin(a) / a, 2.0 * (math.sin(0.5 * a) / a) ** 2
+    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     out = T.copy()
-    out[:3, :3] = se3.exp_so3(d[:3]) @ T[:3, :3]
+    out[:3, :3] = (np.eye(3) + s1 * K + s2 * (K @ K)) @ T[:3, :3]
     out[:3, 3] = T[:3, 3] + d[3:6]
     return out

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import DegenerateMotionError, HandEyeError
 from ..motions import robot_poses
-from .model import _jacobians, _quad, _residuals, _retract
+from .model import _jacobians, _model, _quad, _residuals, _retract
 from ..noise import KINDS, Noise, as_noise
 from .variance import (
     sigma_stds,
@@ -16,11 +16,13 @@ from .variance import (
     _COMPONENTS,
     _evaluate,
     _factor,
+    _weighted_sums,
     _reml_newton_step_columns,
     _reml_terms_columns,
     component_columns,
     component_covariance,
     kenward_roger,
+    kenward_roger_sum,
     MIN_DOF_PER_COMPONENT,
     MODEL_DESCRIPTIONS,
     RELATIVE_FLOOR,
@@ -256,8 +258,7 @@ def refine(
                 "least one of the two poses")
         return f[0]
 
-    cache = _residuals(P, C, X, Z, s)
-    J, Jall, r = _jacobians(P, C, X, Z, s, setup, estimate_scale, cache, stacked=True)
+    J, Jall, r = _model(P, C, X, Z, s, setup, estimate_scale)
     Jg, Js = Jall[:, :, :6], Jall[:, :, 6:]
     if basis is not None:
         J = J @ basis
@@ -298,8 +299,9 @@ def refine(
             w = np.ones(n) if loss == "linear" else _robust_weights(_quad(r, Pinv), loss)
             ev0 = _evaluate(S0, r, J, w, factored=f0)
             try:
-                newton, fisher = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, WJ=ev0["WJ"],
-                                                           H=ev0["H"], newton=dtheta <= NEAR_OPTIMUM)
+                newton, fisher = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, H=ev0["H"],
+                                                           b=ev0["b"], hb=ev0["hb"],
+                                                           newton=dtheta <= NEAR_OPTIMUM)
             except ValueError:
                 # the scoring step broke down: components driven to their floors made the weights
                 # overflow (the noise model is not identifiable from these stations)
@@ -327,9 +329,7 @@ def refine(
                         break
                     ev = None
                     new = np.sqrt(new * theta)
-            del ev0, newton, fisher, S0, f0     # (N, 6, 6) and (N, 6, 12) arrays
-            if ev is not None:
-                ev.pop("WJ")
+            del ev0, newton, fisher, S0, f0     # (N, 6, 6) arrays
             # change relative to the largest component of the same unit (rad^2 or m^2)
             unit = np.array([idx[0] < 3 for _, idx in _COMPONENTS[kind]])
             ref = np.where(unit, new[unit].max(), new[~unit].max() if (~unit).any() else 1.0)
@@ -345,9 +345,7 @@ def refine(
         if ev is not None and loss == "linear":
             H, g = ev["H"], ev["b"]
         else:
-            JtP = (np.swapaxes(J, -1, -2) @ Pinv) * w[:, None, None]
-            H = (JtP @ J).sum(0)
-            g = (JtP @ r[:, :, None]).sum(0)[:, 0]
+            H, g, _ = _weighted_sums(Pinv, J, r, w)
         delta = _newton_step(H, g, singular=(
             "the stations do not determine X and Z: the refinement's information matrix is singular "
             "(condition {cond:.3g}); check that the robot rotates about at least two different axes")
@@ -358,8 +356,7 @@ def refine(
         Z = _retract(Z, delta[6:12])
         if estimate_scale:
             s = s + delta[12]
-        cache = _residuals(P, C, X, Z, s)
-        J, Jall, r = _jacobians(P, C, X, Z, s, setup, estimate_scale, cache, stacked=True)
+        J, Jall, r = _model(P, C, X, Z, s, setup, estimate_scale)
         Jg, Js = Jall[:, :, :6], Jall[:, :, 6:]
         if basis is not None:
             J = J @ basis
@@ -380,8 +377,7 @@ def refine(
         factor = float(np.sum(w * d2)) / dof
         theta, S, Pinv, d2 = theta * factor, S * factor, Pinv / factor, d2 / factor
         w = _robust_weights(d2, loss)
-    JtP = (np.swapaxes(J, -1, -2) @ Pinv) * w[:, None, None]
-    H = (JtP @ J).sum(0)
+    H, _, _ = _weighted_sums(Pinv, J, r, w)
     cov = np.linalg.inv(H)
     cov = 0.5 * (cov + cov.T)
     r0 = _residuals(P, C, X_init, Z_init, s_init)[0]
@@ -389,7 +385,7 @@ def refine(
     if given:
         desc = {"model": "given", "level": "given", "pose_noise": noise.to_dict()}
     else:
-        F, A, _, B = _reml_terms_columns(E, Jall, J, Pinv, w, with_B=True)
+        F, A, _ = _reml_terms_columns(E, Jall, J, Pinv, w, H=H)
         active = theta > 4 * floors
         blocks = [slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)] + ([slice(12, 13)] if estimate_scale else [])
         if basis is None:
@@ -397,7 +393,8 @@ def refine(
         else:
             nu = satterthwaite_dof(basis @ cov @ basis.T, basis[None] @ A @ basis.T[None], F, active, blocks)
         if small_sample:
-            cov = kenward_roger(cov, A, B, F, active)
+            cov = kenward_roger(cov, A, None, F, active,
+                                weighted_B=lambda Wt: kenward_roger_sum(E[active], Jall, J, Pinv, w, Wt))
         sig = np.sqrt(theta)
         robot = np.array([pose == "robot" for pose, _ in _COMPONENTS[kind]])
         share = None

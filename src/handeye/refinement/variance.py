@@ -130,7 +130,12 @@ def component_columns(kind: str) -> np.ndarray:
 
 
 def component_covariance(theta, E, Jall) -> np.ndarray:
-    """``Sigma_i = sum_k theta_k M_ik = J_all diag(theta E) J_all^T`` ``(N, 6, 6)``."""
+    """``Sigma_i = sum_k theta_k M_ik = J_all diag(theta E) J_all^T`` ``(N, 6, 6)`` (the compiled
+    kernel on many stations)."""
+    from . import _kernels
+
+    if Jall.shape[1:] == (6, 12) and _kernels.use_numba(len(Jall)):
+        return _kernels.component_covariance(np.asarray(theta, float) @ E, Jall)
     return (Jall * (theta @ E)) @ np.swapaxes(Jall, -1, -2)
 
 
@@ -138,67 +143,121 @@ def component_covariance(theta, E, Jall) -> np.ndarray:
 TERMS_BLOCK = 1 << 14
 
 
-def _reml_terms_columns(E, Jall, J, P, w, with_B=False, WJ=None, H=None):
-    """:func:`_reml_terms` (the same quantities, ``F``, ``A``, ``H^-1`` and ``B``) from the columns
-    of ``J_all`` (:func:`component_columns`): with ``U_i = J_all^T W_i J_all``, ``Y_i = J_all^T W_i J``
-    and ``Q_i = Y_i H^-1 Y_i^T``, ``tr(W M_k W M_l) = ||U[S_k, S_l]||^2``,
-    ``A_k = sum_{c in S_k} Y[c]^T Y[c]``, ``tr(H^-1 B_kl) = sum_{c in S_k, d in S_l} U[c, d] Q[d, c]``
-    and ``B_kl = sum_{c in S_k, d in S_l} U[c, d] Y[c]^T Y[d]`` (summed over stations, in blocks of
-    :data:`TERMS_BLOCK`)."""
+def _column_sums(Jall, J, P, w, Hinv, r=None, hb=None):
+    """Sums over stations of the per-station blocks every column-form REML term is made of:
+    ``U_i = J_all^T W_i J_all`` (12 x 12), ``Y_i = J_all^T W_i J`` (12 x p),
+    ``Q_i = Y_i H^-1 Y_i^T`` and, with ``r``, ``yw_i = J_all^T W_i r_i`` (12) and, with ``hb``
+    (``H^-1 b``), ``y_i = yw_i - Y_i hb = J_all^T (Pi r)_i`` (``W_i`` weighted by ``w_i``).
+
+    Returns ``UU = sum U o U``, ``UQ = sum U o Q``, ``Zc[c] = sum Y[c]^T Y[c]`` (12, p, p) and,
+    with ``r``: ``gw = sum yw o yw``; with ``hb`` also ``gy = sum y o y``, ``UY = sum (y y^T) o U``
+    and ``yY = sum y Y^T``-rows (``sum_i y_i[c] Y_i[c]``, (12, p)); ``o`` the elementwise product.
+    One pass over the stations (in blocks of :data:`TERMS_BLOCK`), or the compiled kernel of
+    :mod:`handeye.refinement._kernels` on many stations (the same sums)."""
+    from . import _kernels
+
+    if Jall.shape[1:] == (6, 12) and _kernels.use_numba(len(J)):
+        return _kernels.column_sums(Jall, J, P, w, Hinv, r, hb)
     p = J.shape[-1]
     n = len(J)
+    UU = np.zeros((12, 12))
+    UQ = np.zeros((12, 12))
+    Zc = np.zeros((12, p, p))
+    out = {"UU": UU, "UQ": UQ, "Zc": Zc}
+    if r is not None:
+        out["gw"] = np.zeros(12)
+        if hb is not None:
+            out.update(gy=np.zeros(12), UY=np.zeros((12, 12)), yY=np.zeros((12, p)))
+    unit = bool(np.all(w == 1.0))
+    for s in range(0, n, TERMS_BLOCK):
+        b = slice(s, s + TERMS_BLOCK)
+        Ja = Jall[b]
+        Pb = P[b] if unit else P[b] * w[b, None, None]
+        WJall = Pb @ Ja                                           # (n_b, 6, 12)
+        JaT = np.swapaxes(Ja, -1, -2)
+        U = JaT @ WJall                                           # (n_b, 12, 12), symmetric
+        Y = np.swapaxes(WJall, -1, -2) @ J[b]                     # (n_b, 12, p)
+        UU += np.sum(U * U, 0)
+        Q = (Y @ Hinv) @ np.swapaxes(Y, -1, -2)                   # (n_b, 12, 12), symmetric
+        UQ += np.sum(U * Q, 0)
+        Yc = Y.transpose(1, 2, 0)                                 # (12, p, n_b)
+        Zc += Yc @ Y.transpose(1, 0, 2)                           # sum_n Y[c]^T Y[c]
+        if r is not None:
+            yw = (np.swapaxes(WJall, -1, -2) @ r[b][:, :, None])[:, :, 0]     # J_all^T W r  (n_b, 12)
+            out["gw"] += np.sum(yw * yw, 0)
+            if hb is not None:
+                y = yw - Y @ hb                                   # J_all^T Pi r
+                out["gy"] += np.sum(y * y, 0)
+                out["UY"] += np.sum(U * (y[:, :, None] * y[:, None, :]), 0)
+                out["yY"] += np.sum(y[:, :, None] * Y, 0)
+    return out
+
+
+def _f_from_sums(E, sums, Hinv):
+    """``F`` and ``A`` of :func:`_reml_terms` from :func:`_column_sums`."""
     K = E.shape[0]
+    A = np.tensordot(E, sums["Zc"], 1)
+    T2 = E @ sums["UQ"] @ E.T
+    HA = Hinv[None] @ A
+    T3 = HA.reshape(K, -1) @ np.swapaxes(HA, -1, -2).reshape(K, -1).T
+    F = E @ sums["UU"] @ E.T - T2 - T2.T + T3
+    return 0.5 * (F + F.T), A
+
+
+def _reml_terms_columns(E, Jall, J, P, w, WJ=None, H=None, Hinv=None):
+    """:func:`_reml_terms` (the same quantities, ``F``, ``A`` and ``H^-1``; ``B`` only contracted,
+    :func:`kenward_roger_sum`) from the columns of ``J_all`` (:func:`component_columns`): with
+    ``U_i = J_all^T W_i J_all``, ``Y_i = J_all^T W_i J`` and ``Q_i = Y_i H^-1 Y_i^T``,
+    ``tr(W M_k W M_l) = ||U[S_k, S_l]||^2``, ``A_k = sum_{c in S_k} Y[c]^T Y[c]`` and
+    ``tr(H^-1 B_kl) = sum_{c in S_k, d in S_l} U[c, d] Q[d, c]`` (summed over stations,
+    :func:`_column_sums`).  ``Hinv`` (or ``H``, or ``WJ``), when already computed, is not again."""
+    p = J.shape[-1]
+    if Hinv is None:
+        if H is None:
+            if WJ is None:
+                WJ = (P * w[:, None, None]) @ J
+            H = J.reshape(-1, p).T @ WJ.reshape(-1, p)
+        Hinv = np.linalg.inv(H)
+    F, A = _f_from_sums(E, _column_sums(Jall, J, P, w, Hinv), Hinv)
+    return F, A, Hinv
+
+
+def kenward_roger_sum(E, Jall, J, P, w, Wt):
+    """``sum_kl Wt_kl B_kl`` (``B`` of :func:`_reml_terms`, ``Wt`` (K, K)) from the columns of
+    ``J_all``: ``B_kl = sum_i Y_i^T (U_i o 1[S_k, S_l]) Y_i``, so the weighted sum is
+    ``sum_i Y_i^T (U_i o Omega) Y_i`` with ``Omega = E^T Wt E`` (12 x 12): the Kenward-Roger term
+    without the (K, K, p, p) array."""
+    from . import _kernels
+
+    Om = E.T @ Wt @ E
+    if Jall.shape[1:] == (6, 12) and _kernels.use_numba(len(J)):
+        return _kernels.kr_sum(Jall, J, P, w, Om)
+    p = J.shape[-1]
+    out = np.zeros((p, p))
+    for s in range(0, len(J), TERMS_BLOCK):
+        b = slice(s, s + TERMS_BLOCK)
+        WJall = (P[b] * w[b, None, None]) @ Jall[b]
+        U = np.swapaxes(Jall[b], -1, -2) @ WJall
+        Y = np.swapaxes(WJall, -1, -2) @ J[b]
+        out += np.sum(np.swapaxes(Y, -1, -2) @ ((U * Om) @ Y), 0)
+    return 0.5 * (out + out.T)
+
+
+def _reml_step_columns(E, Jall, r, J, P, w, floor, WJ=None, H=None):
+    """:func:`_reml_step` from the columns of ``J_all`` (:func:`_column_sums`)."""
+    p = J.shape[-1]
     if H is None:
         if WJ is None:
             WJ = (P * w[:, None, None]) @ J
         H = J.reshape(-1, p).T @ WJ.reshape(-1, p)
     Hinv = np.linalg.inv(H)
-    UU = np.zeros((12, 12))
-    UQ = np.zeros((12, 12))
-    Zc = np.zeros((12, p, p))
-    B = np.zeros((K, K, p, p)) if with_B else None
-    for s in range(0, n, TERMS_BLOCK):
-        b = slice(s, s + TERMS_BLOCK)
-        Ja = Jall[b]
-        nb = len(Ja)
-        WJall = (P[b] * w[b, None, None]) @ Ja                    # (n_b, 6, 12)
-        U = np.swapaxes(Ja, -1, -2) @ WJall                       # (n_b, 12, 12), symmetric
-        Y = np.swapaxes(WJall, -1, -2) @ J[b]                     # (n_b, 12, p)
-        Ur = U.reshape(nb, 144)
-        UU += np.einsum("ni,ni->i", Ur, Ur).reshape(12, 12)
-        YH = (Y.reshape(-1, p) @ Hinv).reshape(Y.shape)
-        Q = YH @ np.swapaxes(Y, -1, -2)                           # (n_b, 12, 12), symmetric
-        UQ += np.einsum("ni,ni->i", Ur, Q.reshape(nb, 144)).reshape(12, 12)
-        for c in range(12):
-            Zc[c] += Y[:, c, :].T @ Y[:, c, :]                     # sum_n Y[c]^T Y[c]
-        if with_B:
-            for d in range(12):
-                ls = np.flatnonzero(E[:, d])
-                if ls.size == 0:
-                    continue
-                # sum_n sum_{c in S_k} U[n, c, d] Y[n, c]^T Y[n, d], for every k at once
-                X = E @ (U[:, :, d, None] * Y)                     # (n_b, K, p)
-                B[:, ls] += (X.reshape(nb, -1).T @ Y[:, d, :]).reshape(K, p, p)[:, None]
-    F0 = E @ UU @ E.T
-    A = np.tensordot(E, Zc, 1)
-    T2 = E @ UQ @ E.T
-    HA = Hinv[None] @ A
-    T3 = HA.reshape(K, -1) @ np.swapaxes(HA, -1, -2).reshape(K, -1).T
-    F = F0 - T2 - T2.T + T3
-    if not with_B:
-        return 0.5 * (F + F.T), A, Hinv
-    return 0.5 * (F + F.T), A, Hinv, B
+    sums = _column_sums(Jall, J, P, w, Hinv, r)
+    F, _ = _f_from_sums(E, sums, Hinv)
+    return _scoring_solve(F, E @ sums["gw"], floor)
 
 
-def _reml_step_columns(E, Jall, r, J, P, w, floor, WJ=None, H=None):
-    """:func:`_reml_step` from the columns of ``J_all`` (:func:`_reml_terms_columns`)."""
-    F, _, _ = _reml_terms_columns(E, Jall, J, P, w, WJ=WJ, H=H)
-    Pr = (P @ r[:, :, None]) * w[:, None, None]                   # (N, 6, 1)
-    y = (np.swapaxes(Jall, -1, -2) @ Pr)[:, :, 0]                 # (N, 12): J_all^T W r
-    return _scoring_solve(F, E @ np.sum(y * y, 0), floor)
-
-
-def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None, newton=True):
+def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None, newton=True, b=None,
+                              hb=None):
     """One Newton step of the REML equations with the average information (AI-REML: Gilmour,
     Thompson & Cullis 1995, Biometrics 51, eq. (9); Johnson & Thompson 1995), from the columns of
     ``J_all``.
@@ -207,8 +266,10 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     is ``1/2 (g - F theta)`` with ``g_k = r^T Pi M_k Pi r`` (``tr(Pi M_k) = (F theta)_k`` because
     ``Pi Sigma Pi = Pi``) and the average of the observed and the expected information is
     ``1/2 AI``, ``AI_kl = v_k^T Pi v_l``, ``v_k = M_k Pi r`` (``M_ik = J_all,i[:, S_k] J_all,i[:, S_k]^T``,
-    so ``v_ik = J_all,i (E_k * J_all,i^T (Pi r)_i)``: K vectors of length 6 N, nothing per station
-    is squared).  The step solves ``AI (theta' - theta) = g - F theta`` with ``theta' >= floor``
+    so ``v_ik = J_all,i (E_k * y_i)`` with ``y_i = J_all,i^T (Pi r)_i``, and
+    ``AI_kl = sum_i (E_k * y_i)^T U_i (E_l * y_i) - c_k^T H^-1 c_l``, ``c_k = sum_i Y_i^T (E_k * y_i)``:
+    sums of :func:`_column_sums`, nothing per component and station is formed).  The step solves
+    ``AI (theta' - theta) = g - F theta`` with ``theta' >= floor``
     by the non-negative least squares of :func:`_newton_solve`; its fixed points are those of
     Fisher scoring (:func:`_reml_step_columns`: the score vanishes on the free components and
     points below on those at the floor), reached at Newton's rate instead of the linear rate of
@@ -219,36 +280,30 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     Fisher-scoring step of :func:`_reml_step_columns` (``g`` from ``W r``, as the refinement took
     it before the Newton step: the same where the Gauss-Newton step is converged, ``J^T W r = 0``),
     computed only when asked for (the fallback when the Newton step does not raise the restricted
-    likelihood)."""
+    likelihood).  ``WJ``, ``H``, and ``b`` (``sum_i J_i^T W_i r_i``) with ``hb = H^-1 b``, when
+    already computed at these weights, are not again."""
     p = J.shape[-1]
-    K = E.shape[0]
-    Pw = P * w[:, None, None]
-    if WJ is None:
-        WJ = Pw @ J
-    if H is None:
-        H = J.reshape(-1, p).T @ WJ.reshape(-1, p)
-    F, _, Hinv = _reml_terms_columns(E, Jall, J, P, w, WJ=WJ, H=H)
-    Wr = (Pw @ r[:, :, None])[:, :, 0]
-    JW = np.swapaxes(Jall, -1, -2)
+    if H is None or b is None:
+        if WJ is None:
+            WJ = (P * w[:, None, None]) @ J
+        if H is None:
+            H = J.reshape(-1, p).T @ WJ.reshape(-1, p)
+        b = WJ.reshape(-1, p).T @ r.reshape(-1)
+        hb = None
+    Hinv = np.linalg.inv(H)
+    if hb is None:
+        hb = Hinv @ b
+    sums = _column_sums(Jall, J, P, w, Hinv, r, hb if newton else None)
+    F, _ = _f_from_sums(E, sums, Hinv)
 
     def fisher():                                                           # = _reml_step_columns
-        yw = (JW @ Wr[:, :, None])[:, :, 0]
-        return _scoring_solve(F, E @ np.sum(yw * yw, 0), floor)
+        return _scoring_solve(F, E @ sums["gw"], floor)
 
     if not newton:
         return None, fisher
-    WJf = WJ.reshape(-1, p)
-    b = WJf.T @ r.reshape(-1)
-    Pir = Wr - (WJ @ (Hinv @ b))                                            # Pi r  (N, 6)
-    y = (JW @ Pir[:, :, None])[:, :, 0]                                     # (N, 12)
-    g = E @ np.sum(y * y, 0)
-    V = np.empty((K,) + Pir.shape)                                          # v_k (K, N, 6)
-    WV = np.empty_like(V)
-    for k in range(K):                  # per component: (N, 12) temporaries, not (K, N, 12)
-        V[k] = (Jall @ (E[k] * y)[:, :, None])[:, :, 0]
-        WV[k] = (Pw @ V[k][:, :, None])[:, :, 0]
-    JWV = WV.reshape(K, -1) @ J.reshape(-1, p)                              # J^T W v_k  (K, p)
-    AI = WV.reshape(K, -1) @ V.reshape(K, -1).T - JWV @ Hinv @ JWV.T
+    g = E @ sums["gy"]
+    JWV = E @ sums["yY"]                                                    # J^T W v_k  (K, p)
+    AI = E @ sums["UY"] @ E.T - JWV @ Hinv @ JWV.T
     AI = 0.5 * (AI + AI.T)
     return _newton_solve(F, AI, g - F @ theta, theta, floor), fisher
 
@@ -297,7 +352,8 @@ def _newton_solve(F, AI, score, theta, floor):
     return np.maximum(x / d, floor)
 
 
-def kenward_roger(cov: np.ndarray, A: np.ndarray, B: np.ndarray, F: np.ndarray, active: np.ndarray) -> np.ndarray:
+def kenward_roger(cov: np.ndarray, A: np.ndarray, B, F: np.ndarray, active: np.ndarray, *,
+                  weighted_B=None) -> np.ndarray:
     """Small-sample adjusted covariance of the fitted parameters when the noise is estimated.
 
     ``Phi_A = Phi + 2 Phi [sum_kl W_kl (B_kl - A_k Phi A_l)] Phi`` with ``Phi = H^-1``,
@@ -306,15 +362,21 @@ def kenward_roger(cov: np.ndarray, A: np.ndarray, B: np.ndarray, F: np.ndarray, 
     because ``Sigma`` is linear in the components).  One ``Phi Lambda Phi`` is the extra variance
     of the parameters caused by weighting with estimated variances (Kackar & Harville 1984), the
     other the bias of ``H(theta_hat)^-1`` as an estimate of ``H(theta)^-1``.
+
+    ``B`` is the ``(K, K, p, p)`` array, or None with ``weighted_B``: a function of ``W`` (over the
+    active components) giving ``sum_kl W_kl B_kl`` (:func:`kenward_roger_sum`, which never forms
+    ``B``).
     """
     act = np.flatnonzero(active)
     if len(act) == 0:
         return cov
     Wt = 2.0 * np.linalg.pinv(F[np.ix_(act, act)])
     Aa = A[act]
-    Ba = B[np.ix_(act, act)]
     APA = Aa[:, None] @ cov[None, None] @ Aa[None, :]
-    Lam = np.einsum("kl,klpq->pq", Wt, Ba - APA)
+    if B is not None:
+        Lam = np.einsum("kl,klpq->pq", Wt, B[np.ix_(act, act)] - APA)
+    else:
+        Lam = weighted_B(Wt) - np.einsum("kl,klpq->pq", Wt, APA)
     extra = 2.0 * cov @ Lam @ cov
     # the adjustment only widens; remove a numerically negative part in the metric of Phi
     L = np.linalg.cholesky(cov)
@@ -341,8 +403,13 @@ def _reml_loglik(theta, Mk, r, J, w, offset=None) -> float:
 def _factor(S: np.ndarray):
     """``(Sigma^-1, log det Sigma, bad)`` of residual covariances ``(N, d, d)`` by the Cholesky
     factor of the diagonally scaled ``Sigma`` (``bad``: stations whose scaled pivots are under
-    1e-14); None when one is not positive definite."""
-    d = np.sqrt(np.clip(np.diagonal(S, axis1=1, axis2=2), 1e-300, None))
+    1e-14); None when one is not positive definite.  On many stations the compiled kernel of
+    :mod:`handeye.refinement._kernels` (the same formula, station by station)."""
+    from . import _kernels
+
+    if S.shape[-1] == 6 and _kernels.use_numba(len(S)):
+        return _kernels.factor(S)
+    d = np.sqrt(np.maximum(np.diagonal(S, axis1=1, axis2=2), 1e-300))
     dd = d[:, :, None] * d[:, None, :]
     try:
         Ln = np.linalg.cholesky(S / dd)
@@ -350,32 +417,44 @@ def _factor(S: np.ndarray):
         return None
     piv = np.diagonal(Ln, axis1=1, axis2=2)
     Li = np.linalg.inv(Ln)
-    logdet = 2.0 * (np.log(piv).sum() + np.log(d).sum())
-    return (np.swapaxes(Li, -1, -2) @ Li) / dd, float(logdet), piv.min(1) ** 2 <= 1e-14
+    logdet = 2.0 * float(np.log(piv * d).sum())
+    return (np.swapaxes(Li, -1, -2) @ Li) / dd, logdet, piv.min(1) ** 2 <= 1e-14
+
+
+def _weighted_sums(Pinv, J, r, w):
+    """``H = sum_i w_i J_i^T Sigma_i^-1 J_i``, ``b = sum_i w_i J_i^T Sigma_i^-1 r_i`` and the squared
+    Mahalanobis residuals ``d2_i = r_i^T Sigma_i^-1 r_i`` (the compiled kernel on many stations)."""
+    from . import _kernels
+
+    if Pinv.shape[-1] == 6 and _kernels.use_numba(len(J)):
+        return _kernels.weighted_sums(Pinv, J, r, w)
+    p = J.shape[-1]
+    d2 = np.sum(r * (Pinv @ r[:, :, None])[:, :, 0], -1)
+    WJ = (Pinv @ J) if np.all(w == 1.0) else (Pinv * w[:, None, None]) @ J
+    WJf = WJ.reshape(-1, p)
+    return J.reshape(-1, p).T @ WJf, WJf.T @ r.reshape(-1), d2
 
 
 def _evaluate(S, r, J, w, factored=None):
     """Everything the iteration needs at one set of residual covariances ``S`` ``(N, 6, 6)``:
-    ``Pinv`` (``Sigma_i^-1``), the weighted ``WJ``, the Gauss-Newton ``H = sum_i w_i J_i^T Sigma_i^-1
-    J_i`` and ``b = sum_i w_i J_i^T Sigma_i^-1 r_i``, the squared Mahalanobis residuals ``d2``, and
-    the restricted log-likelihood of :func:`_reml_loglik`; None when ``S`` is not positive definite.
-    ``factored``: :func:`_factor` of ``S``, when already computed."""
+    ``Pinv`` (``Sigma_i^-1``), the Gauss-Newton ``H = sum_i w_i J_i^T Sigma_i^-1 J_i`` and
+    ``b = sum_i w_i J_i^T Sigma_i^-1 r_i``, ``hb = H^-1 b`` (None when ``H`` is singular), the squared
+    Mahalanobis residuals ``d2``, and the restricted log-likelihood of :func:`_reml_loglik`; None
+    when ``S`` is not positive definite.  ``factored``: :func:`_factor` of ``S``, when already
+    computed."""
     f = _factor(S) if factored is None else factored
     if f is None:
         return None
     Pinv, logdet, bad = f
-    p = J.shape[-1]
-    Pr = (Pinv @ r[:, :, None])[:, :, 0]
-    d2 = np.sum(r * Pr, -1)
-    WJ = (Pinv @ J) if np.all(w == 1.0) else (Pinv * w[:, None, None]) @ J
-    H = J.reshape(-1, p).T @ WJ.reshape(-1, p)
-    b = WJ.reshape(-1, p).T @ r.reshape(-1)
+    H, b, d2 = _weighted_sums(Pinv, J, r, w)
     sign, logdetH = np.linalg.slogdet(H)
+    hb = None
     if sign <= 0:
         ll = -np.inf
     else:
-        ll = -0.5 * (logdet + logdetH + float(np.sum(w * d2) - b @ np.linalg.solve(H, b)))
-    return {"Pinv": Pinv, "bad": bad, "WJ": WJ, "H": H, "b": b, "d2": d2, "loglik": ll}
+        hb = np.linalg.solve(H, b)
+        ll = -0.5 * (logdet + logdetH + float(w @ d2 - b @ hb))
+    return {"Pinv": Pinv, "bad": bad, "H": H, "b": b, "hb": hb, "d2": d2, "loglik": ll}
 
 
 def sigma_stds(theta: np.ndarray, F: np.ndarray, active: np.ndarray) -> list:
