@@ -160,6 +160,10 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
             "gripper about at least two different axes", "no_rotation")
     lam, vec = np.linalg.eigh(np.einsum("mi,mj->ij", qa[:, :3], qa[:, :3]))
     axis = vec[:, -1] * np.sign(vec[np.argmax(np.abs(vec[:, -1])), -1])
+    # components at rounding level are zero (motions exactly about a frame axis): the motion
+    # quaternions are products of station quaternions, whose rounding leaves ~1e-17 where the axis
+    # has none, and "perpendicular to the axis" should not depend on it
+    axis = np.where(np.abs(axis) < 1e-12, 0.0, axis)
     spread = 2.0 * np.arctan(np.sqrt(max(lam[1], 0.0) / lam[2]))
     if M < 2 or rotating.sum() < 2 or (spread < PARALLEL_EPS and not single_axis):
         what = (f"only {M} motion" if M < 2 else
