@@ -223,3 +223,21 @@ def test_matrix_from_one_quaternion_is_scipys():
         for first in (False, True):
             ref = Rotation.from_quat(q, scalar_first=first).as_matrix()
             np.testing.assert_allclose(se3.matrix_from_quat(q, scalar_first=first), ref, rtol=0, atol=2e-15)
+
+
+def test_quat_from_matrix_is_the_shepperd_formula_bit_for_bit():
+    """se3.quat_from_matrix's stacked operations compute every entry of K = 4 q q^T in the order of
+    the written formulas, so it equals the entry-by-entry evaluation exactly (the numba kernels of
+    the refinement repeat that evaluation and must agree with the numpy path to the last bit)."""
+    from conftest import seeded
+
+    R = Rotation.random(2000, random_state=seeded(9)).as_matrix()
+    R[:3] = [np.diag([1.0, -1, -1]), np.diag([-1.0, -1, 1]), np.eye(3)]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R.reshape(-1, 9).T
+    K = np.stack([1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22, 1 + r00 + r11 + r22,
+                  r01 + r10, r02 + r20, r12 + r21, r21 - r12, r02 - r20, r10 - r01])
+    rows = np.array([[0, 4, 5, 7], [4, 1, 6, 8], [5, 6, 2, 9], [7, 8, 9, 3]])
+    q = np.take_along_axis(K, rows[np.argmax(K[:4], axis=0)].T, axis=0)
+    q *= np.where(q[3] < 0, -1.0, 1.0) / np.sqrt(np.einsum("ij,ij->j", q, q))
+    np.testing.assert_array_equal(se3.quat_from_matrix(R), q.T)
+    np.testing.assert_array_equal(se3.quat_from_matrix(R, scalar_first=True), q[[3, 0, 1, 2]].T)

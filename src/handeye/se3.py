@@ -248,24 +248,14 @@ _TO_LAST = [1, 2, 3, 0]
 _TO_FIRST = [3, 0, 1, 2]
 
 
-def _shepperd_map() -> tuple[np.ndarray, np.ndarray]:
-    """``W`` (9, 16) and ``c`` (16,): ``K = 4 q q^T`` (rows and columns x, y, z, w) of a rotation R is
-    ``vec(R) @ W + c`` (row-major vec), since every entry of K is linear in R
-    (``4 x^2 = 1 + R00 - R11 - R22``, ``4 x w = R21 - R12``, ...)."""
-    e = {f"r{i}{j}": 3 * i + j for i in range(3) for j in range(3)}
-    upper = {(0, 0): "+r00 -r11 -r22", (1, 1): "-r00 +r11 -r22", (2, 2): "-r00 -r11 +r22", (3, 3): "+r00 +r11 +r22",
-             (0, 1): "+r01 +r10", (0, 2): "+r02 +r20", (1, 2): "+r12 +r21",
-             (0, 3): "+r21 -r12", (1, 3): "+r02 -r20", (2, 3): "+r10 -r01"}
-    W, c = np.zeros((9, 16)), np.zeros(16)
-    for (a, b), terms in upper.items():
-        for t in terms.split():
-            W[e[t[1:]], 4 * a + b] = W[e[t[1:]], 4 * b + a] = 1.0 if t[0] == "+" else -1.0
-        if a == b:
-            c[5 * a] = 1.0
-    return W, c
-
-
-_SHEPPERD_W, _SHEPPERD_C = _shepperd_map()
+#: For each row k of ``K = 4 q q^T``, the positions of K[k, 0..3] among its 10 distinct entries
+#: (diagonal x, y, z, w first, then xy, xz, yz, xw, yw, zw).
+_K_ROWS = np.array([[0, 4, 5, 7], [4, 1, 6, 8], [5, 6, 2, 9], [7, 8, 9, 3]])
+#: The diagonal entries ``1 + s0 R00 + s1 R11 + s2 R22`` (signs per entry, summed in that order) and
+#: the off-diagonal ones ``R[p] + s R[q]`` (row-major positions p, q) of ``K``.
+_DIAG_SIGNS = np.array([[1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0], [1.0, 1.0, 1.0]]).T[:, :, None]
+_OFF_P, _OFF_Q = np.array([1, 2, 5, 7, 2, 3]), np.array([3, 6, 7, 5, 6, 1])
+_OFF_SIGNS = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])[:, None]
 
 
 def quat_from_matrix(R, *, scalar_first: bool = False) -> np.ndarray:
@@ -273,26 +263,32 @@ def quat_from_matrix(R, *, scalar_first: bool = False) -> np.ndarray:
 
     Scalar-last ``(x, y, z, w)``, or ``(w, x, y, z)`` with ``scalar_first=True``.  The same result
     as ``Rotation.from_matrix(R).as_quat(canonical=True, scalar_first=...)`` for exact rotations
-    (tested), vectorized over any number of leading axes and faster than scipy at every batch
-    size (``benchmarks/bench_rotation.py``), because the solvers convert every motion of every
-    Monte Carlo trial on a hot path.  The entries of ``K = 4 q q^T`` are linear in R
-    (``4 x^2 = 1 + R00 - R11 - R22``, ``4 x w = R21 - R12``, ...: one fixed 9 x 16 map); the row
-    of K with the largest diagonal entry is the best conditioned multiple of q (Shepperd 1978),
-    so this is accurate at every angle, 180 degrees included.  The map is an ``einsum`` (no BLAS
-    call, whose threads slow small products down on a loaded machine), then one gather of the
-    chosen rows: a fixed handful of array operations whatever the batch size.
+    (tested), vectorized over any number of leading axes and 2-5 times faster than scipy at every
+    batch size (``benchmarks/bench_rotation.py``), because the solvers convert every motion of
+    every Monte Carlo trial on a hot path.  The entries of ``K = 4 q q^T`` are linear in R
+    (``4 x^2 = 1 + R00 - R11 - R22``, ``4 x w = R21 - R12``, ...); the row of K with the largest
+    diagonal entry is the best conditioned multiple of q (Shepperd 1978), so this is accurate at
+    every angle, 180 degrees included.  Elementwise arithmetic only (a matrix product here would
+    go through BLAS, whose threads slow it down tenfold on a loaded machine), the four diagonal and
+    the six off-diagonal entries each in one stacked operation, then one gather of the chosen rows:
+    a fixed dozen array operations whatever the batch size, each entry summed in the order of the
+    formulas above (the numba kernels of the refinement repeat them bit for bit).
     """
     R = np.asarray(R, dtype=float)
     batch = R.shape[:-2]
-    K = np.einsum("ni,ik->nk", R.reshape(-1, 9), _SHEPPERD_W)
-    K += _SHEPPERD_C
-    n = len(K)
-    q = K.reshape(-1, 4)[np.argmax(K[:, ::5], axis=1) + np.arange(0, 4 * n, 4)]      # (n, 4): row k of K
-    norm = np.sqrt(np.einsum("ij,ij->i", q, q))
-    q /= np.where(q[:, 3] < 0, -norm, norm)[:, None]
-    if scalar_first:
-        q = q[:, _TO_FIRST]
-    return q.reshape(batch + (4,))
+    r = R.reshape(-1, 9).T                                                   # (9, n)
+    n = r.shape[1]
+    K = np.empty((10, n))
+    d = K[:4]
+    np.multiply(_DIAG_SIGNS[0], r[0], out=d)
+    d += 1.0
+    d += _DIAG_SIGNS[1] * r[4]
+    d += _DIAG_SIGNS[2] * r[8]
+    np.multiply(_OFF_SIGNS, r[_OFF_Q], out=K[4:])
+    K[4:] += r[_OFF_P]
+    q = K.ravel()[_K_ROWS[np.argmax(d, axis=0)].T * n + np.arange(n)]        # (4, n): row k of K
+    q *= np.where(q[3] < 0, -1.0, 1.0) / np.sqrt(np.einsum("ij,ij->j", q, q))
+    return (q[_TO_FIRST] if scalar_first else q).T.reshape(batch + (4,))
 
 
 def quat_multiply(p, q) -> np.ndarray:
