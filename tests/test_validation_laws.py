@@ -199,3 +199,29 @@ def test_target_moved_fit_equals_explicit_gls(setup):
         np.testing.assert_allclose(v.Z_new, Z_new, rtol=0, atol=1e-12)
         res = r.ravel() + L @ dz
         assert v.statistic == pytest.approx(float(res @ Wi @ res), rel=1e-8)
+
+
+def test_distributions_equal_scipy_stats():
+    """validation's chi2 / F functions (scipy.special, no scipy.stats import) give scipy.stats'
+    numbers, bit for bit, on and off their supports and at invalid parameters."""
+    from scipy import stats
+
+    x = np.r_[-1.0, -0.0, 0.0, 1e-300, 1e-12, 0.3, 1.0, 5.5, 40.0, 123.4, 1e4, np.inf, np.nan]
+    q = np.r_[-0.1, 0.0, 1e-300, 1e-12, 0.01, 0.05, 0.5, 0.95, 1.0 - 1e-12, 1.0, 1.1, np.nan]
+    dfs = [-1.0, 0.0, 0.5, 1, 2, 3, 6, 11.5, 30, 1e3, 1e6, np.inf]
+    with np.errstate(all="ignore"):          # scipy.stats' own pdf at x = inf
+        _compare_with_stats(stats, x, q, dfs)
+    rng = seeded(408)
+    xs, d1, d2 = rng.exponential(5.0, 200), rng.integers(1, 80, 200), rng.uniform(0.5, 300, 200)
+    np.testing.assert_array_equal(V.fdist.sf(xs, d1, d2), stats.f.sf(xs, d1, d2))
+    np.testing.assert_array_equal(V.chi2.sf(xs, d1), stats.chi2.sf(xs, d1))
+
+
+def _compare_with_stats(stats, x, q, dfs):
+    for df in dfs:
+        for name in ("sf", "cdf", "pdf"):
+            np.testing.assert_array_equal(getattr(V.chi2, name)(x, df), getattr(stats.chi2, name)(x, df))
+            assert np.array_equal(getattr(V.chi2, name)(x[5], df), getattr(stats.chi2, name)(x[5], df), equal_nan=True)
+        np.testing.assert_array_equal(V.chi2.isf(q, df), stats.chi2.isf(q, df))
+        for dfd in dfs:
+            np.testing.assert_array_equal(V.fdist.sf(x, df, dfd), stats.f.sf(x, df, dfd))

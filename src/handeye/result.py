@@ -66,11 +66,12 @@ def norm_bound(cov3: np.ndarray, level: float = 0.95, dof: float | None = None):
 
 
 def _quantile_z(level: float, dof) -> float:
-    from scipy.stats import norm
-    from scipy.stats import t as student
+    # norm.ppf and t.ppf through the functions scipy.stats calls: the same numbers without
+    # importing scipy.stats (0.3 s at the first summary of a process)
+    from scipy.special import ndtri, stdtrit
 
-    return float(norm.ppf(0.5 + level / 2) if dof is None or not np.isfinite(dof)
-                 else student.ppf(0.5 + level / 2, dof))
+    return float(ndtri(0.5 + level / 2) if dof is None or not np.isfinite(dof)
+                 else stdtrit(dof, 0.5 + level / 2))
 
 
 def uncertainty(T: np.ndarray, cov: np.ndarray, level: float = 0.95, dof=None) -> dict:

@@ -114,6 +114,71 @@ LOO_MAX_STATIONS = 5000
 T_CAP = 1e9
 
 
+# ------------------------------------------------------------------------------ distributions
+
+
+def _on_open_support(x, ok, below, above, fn):
+    """scipy.stats' ``sf`` / ``cdf`` logic on ``(0, inf)``: ``below`` at ``x <= 0``, ``above`` at
+    ``x = inf``, nan for nan or invalid parameters, ``fn(x)`` inside."""
+    inside = (x > 0) & (x < np.inf)
+    with np.errstate(invalid="ignore"):
+        out = np.where(inside, fn(np.where(inside, x, 1.0)), np.where(x <= 0, below, above))
+    return np.where(ok & ~np.isnan(x), out, np.nan)[()]
+
+
+class _Chi2:
+    """``scipy.stats.chi2``'s ``sf``, ``isf``, ``pdf``, ``cdf`` without importing scipy.stats (0.3 s
+    at a process's first check) or its per-call overhead: the scipy.special functions it calls,
+    with its support and parameter checks (the same numbers: ``tests/test_validation_laws.py``)."""
+
+    @staticmethod
+    def sf(x, df):
+        from scipy.special import chdtrc
+
+        x, df = np.asarray(x, float), np.asarray(df, float)
+        return _on_open_support(x, df > 0, 1.0, 0.0, lambda v: chdtrc(df, v))
+
+    @staticmethod
+    def cdf(x, df):
+        from scipy.special import chdtr
+
+        x, df = np.asarray(x, float), np.asarray(df, float)
+        return _on_open_support(x, df > 0, 0.0, 1.0, lambda v: chdtr(df, v))
+
+    @staticmethod
+    def pdf(x, df):
+        from scipy.special import gammaln, xlogy
+
+        x, df = np.asarray(x, float), np.asarray(df, float)
+        xs = np.maximum(x, 0.0)
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            out = np.where(x < 0, 0.0, np.exp(xlogy(df / 2. - 1, xs) - xs / 2. - gammaln(df / 2.) - (np.log(2) * df) / 2.))
+        return np.where(df > 0, out, np.nan)[()]
+
+    @staticmethod
+    def isf(q, df):
+        from scipy.special import chdtri
+
+        q, df = np.asarray(q, float), np.asarray(df, float)
+        with np.errstate(invalid="ignore"):
+            out = np.where(q == 0, np.inf, np.where(q == 1, 0.0, chdtri(df, np.clip(q, 0.0, 1.0))))
+        return np.where((df > 0) & (q >= 0) & (q <= 1), out, np.nan)[()]
+
+
+class _F:
+    """``scipy.stats.f.sf`` without importing scipy.stats (as :class:`_Chi2`)."""
+
+    @staticmethod
+    def sf(x, dfn, dfd):
+        from scipy.special import fdtrc
+
+        x, dfn, dfd = np.asarray(x, float), np.asarray(dfn, float), np.asarray(dfd, float)
+        return _on_open_support(x, (dfn > 0) & (dfd > 0), 1.0, 0.0, lambda v: fdtrc(dfn, dfd, v))
+
+
+chi2, fdist = _Chi2(), _F()
+
+
 # ------------------------------------------------------------------------------ the model
 
 
@@ -677,8 +742,6 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
     -------
     Validation
     """
-    from scipy.stats import chi2, f as fdist
-
     if not 0 < level < 1:
         raise UsageError(f"level must be in (0, 1), got {level!r}")
     cal = calibration
@@ -1122,7 +1185,6 @@ def _min_p_known(Q: float, T: float, dofQ: int, dofT: int) -> tuple[float, float
     P(T < a, T + R < b) = int_0^min(a, b) f_T(t) F_R(b - t) dt`` with ``a``, ``b`` the upper
     ``m`` quantiles (the min-P combination, Westfall & Young 1993, ch. 2)."""
     from scipy.integrate import quad
-    from scipy.stats import chi2
 
     pQ, pT = float(chi2.sf(Q, dofQ)), float(chi2.sf(T, dofT))
     m = min(pQ, pT)
@@ -1165,8 +1227,6 @@ def _leave_one_out(m: Model, J, r, S, idx, level: float = ALPHA, draws: int = LO
     """:func:`cross_validate` from the stations' Jacobians ``J (N, 6, p)`` (all parameters),
     residuals ``r (N, 6)`` and noise covariances ``S (N, 6, 6)`` at the model's optimum;
     ``idx`` their 0-based numbers."""
-    from scipy.special import chdtrc, fdtrc      # chi2.sf, f.sf without scipy.stats' overhead
-
     n = len(J)
     V = J @ m.Hinv @ np.swapaxes(J, -1, -2)
     L = np.linalg.cholesky(S)
@@ -1193,7 +1253,7 @@ def _leave_one_out(m: Model, J, r, S, idx, level: float = ALPHA, draws: int = LO
         d2 = np.maximum(dof - k, 1)
         t = np.where(rest > 0, D * d2 / np.where(rest > 0, rest, 1.0), T_CAP)
         t = np.minimum(t, T_CAP)        # one station holding all the residual: beyond any bound
-        p_st = fdtrc(np.maximum(k, 1), d2, t / np.maximum(k, 1))
+        p_st = fdist.sf(t / np.maximum(k, 1), np.maximum(k, 1), d2)
         T_obs = float(np.sum(t))
         T_sim = _loo_null(J, Li, h, U, dof, draws, seed)
         p = float((1 + np.sum(T_sim >= T_obs)) / (1 + len(T_sim)))
@@ -1207,7 +1267,7 @@ def _leave_one_out(m: Model, J, r, S, idx, level: float = ALPHA, draws: int = LO
                          "leave-one-out test detects gross problems (an outlier station, a noise model of the "
                          "wrong shape), not small ones")
     else:
-        p_st = chdtrc(np.maximum(k, 1), D)
+        p_st = chi2.sf(D, np.maximum(k, 1))
         stat = float(np.sum(D))
         T_sim = _loo_null(J, Li, h, U, None, draws, seed)
         p = float((1 + np.sum(T_sim >= stat)) / (1 + len(T_sim)))
@@ -1455,8 +1515,6 @@ def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: in
     ``models``: the two calibrations' :func:`model_of` when already built (their simulated
     calibrations are kept in them, so repeated checks of one calibration simulate it once).
     """
-    from scipy.stats import chi2, f as fdist
-
     from .result import FRAMES, norm_bound
 
     if not 0 < level < 1:
@@ -1693,8 +1751,6 @@ def touch(calibration, robot_point, camera_point, *, base_T_gripper=None, camera
     The joint test over the K points (sharing X's error) is chi-square on 3K dof, or F with the
     effective dof of X's translation when the noise was estimated.
     """
-    from scipy.stats import chi2, f as fdist
-
     from .result import norm_bound
 
     cal = calibration
