@@ -225,3 +225,23 @@ def _compare_with_stats(stats, x, q, dfs):
         np.testing.assert_array_equal(V.chi2.isf(q, df), stats.chi2.isf(q, df))
         for dfd in dfs:
             np.testing.assert_array_equal(V.fdist.sf(x, df, dfd), stats.f.sf(x, df, dfd))
+
+
+def test_information_of_simulated_components_equals_explicit():
+    """_information_inv (one batched product) equals the inverse of sum_n J_n^T (sum_k theta_k
+    M_nk)^-1 J_n per draw, and _combine equals the explicit sum over components."""
+    rng = seeded(409)
+    for setup in ("eye_in_hand", "eye_to_hand"):
+        st = _stations(rng, 7, setup)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            cal = handeye.calibrate(st.base_T_gripper, st.cam_T_target, setup=setup)
+        m = V.model_of(cal)
+        theta = m.theta[None] * rng.uniform(0.3, 3.0, (5, len(m.theta)))
+        S = V._combine(theta, m.Mk_fit)
+        for b in range(5):
+            Sb = sum(theta[b, k] * m.Mk_fit[k] for k in range(len(m.theta)))
+            np.testing.assert_allclose(S[b], Sb, rtol=1e-13, atol=1e-13 * np.abs(Sb).max())
+            H = sum(m.J_fit[i].T @ np.linalg.inv(Sb[i]) @ m.J_fit[i] for i in range(len(m.J_fit)))
+            np.testing.assert_allclose(V._information_inv(m, theta[b:b + 1])[0], np.linalg.inv(H), rtol=1e-7,
+                                       atol=1e-9 * np.abs(np.linalg.inv(H)).max())

@@ -1050,11 +1050,18 @@ def _simulated_calibrations(m: Model, draws: int, seed: int) -> tuple[np.ndarray
     return theta_out, d_out, Hinv_out
 
 
+def _combine(theta: np.ndarray, Mk: np.ndarray) -> np.ndarray:
+    """``sum_k theta_bk M_k`` ``(B, n, 6, 6)`` for components ``theta (B, K)`` and ``Mk (K, n, 6, 6)``
+    (one matrix product)."""
+    return (theta @ Mk.reshape(len(Mk), -1)).reshape((len(theta),) + Mk.shape[1:])
+
+
 def _information_inv(m: Model, theta: np.ndarray) -> np.ndarray:
     """``H(theta)^-1`` ``(B, p, p)`` of the calibration's stations for components ``theta (B, K)``."""
-    J = m.J_fit
-    W = np.linalg.inv(np.einsum("bk,knij->bnij", theta, m.Mk_fit))
-    H = np.einsum("nip,tnij,njq->tpq", J, W, J)
+    J, Mk = m.J_fit, m.Mk_fit
+    n, _, p = J.shape
+    W = np.linalg.inv(_combine(theta, Mk))
+    H = J.reshape(6 * n, p).T[None] @ (W @ J[None]).reshape(len(W), 6 * n, p)      # sum_n J_n^T W_n J_n
     Hi = np.linalg.inv(H)
     return _full(m, 0.5 * (Hi + np.swapaxes(Hi, 1, 2)))
 
@@ -1079,7 +1086,7 @@ def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, s
     Lz = J[:, :, 6:12] if target_moved else None
     ur = _unit_rot(m.kind)
     tf = _floored(m.theta, ur)[None]
-    Sinv = np.linalg.inv(np.einsum("bk,kmij->bmij", tf, Mk))
+    Sinv = np.linalg.inv(_combine(tf, Mk))
     Dk = _tested_directions(m, keep)
     Q, T, _, _, _ = _prediction_statistic(r[None], Sinv, Jk, _information_inv(m, tf)[:, keep][:, :, keep], Lz, Dk)
     Q, T = float(Q[0]), float(T[0])
@@ -1093,7 +1100,7 @@ def _simulated_p_new(m: Model, J, Mk, r, keep, target_moved: bool, draws: int, s
     for a in range(0, draws, step):
         b = min(draws, a + step)
         rs = np.einsum("map,bp->bma", J, d[a:b]) + np.einsum("mij,bmj->bmi", L, rng.standard_normal((b - a, M, 6)))
-        Ss = np.einsum("bk,kmij->bmij", th[a:b], Mk)
+        Ss = _combine(th[a:b], Mk)
         Qs[a:b], Ts[a:b], _, _, _ = _prediction_statistic(rs, np.linalg.inv(Ss), Jk, Hi[a:b][:, keep][:, :, keep], Lz,
                                                           Dk)
     pQ, pT = float(_rank_p(np.array([Q]), Qs)[0]), float(_rank_p(np.array([T]), Ts)[0])
