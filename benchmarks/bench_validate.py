@@ -95,7 +95,8 @@ def rates(rows: list, key: str) -> tuple[float, float]:
 
 def timing(reps: int) -> list:
     """Default calibrate with and without the leave-one-out cross-validation, interleaved (the
-    result's ``cross_validation`` read in both: it is computed when first read)."""
+    result's ``cross_validation`` read in both: it is computed when first read).  CPU time of the
+    process (``time.process_time``), which other jobs on the machine do not inflate as they do wall time."""
     out = []
     real = V.cross_validation_of_fit
     for n in (10, 20):
@@ -104,13 +105,13 @@ def timing(reps: int) -> list:
         t_on, t_off = [], []
         for _ in range(reps):
             V.cross_validation_of_fit = real
-            t = time.perf_counter()
+            t = time.process_time()
             handeye.calibrate(st.base_T_gripper, st.cam_T_target).cross_validation
-            t_on.append(time.perf_counter() - t)
+            t_on.append(time.process_time() - t)
             V.cross_validation_of_fit = lambda *a, **k: None
-            t = time.perf_counter()
+            t = time.process_time()
             handeye.calibrate(st.base_T_gripper, st.cam_T_target).cross_validation
-            t_off.append(time.perf_counter() - t)
+            t_off.append(time.process_time() - t)
         V.cross_validation_of_fit = real
         out.append([n, 1e3 * float(np.median(t_off)), 1e3 * float(np.median(t_on)),
                     float(np.median(t_on) / np.median(t_off))])
@@ -132,8 +133,8 @@ def main() -> None:
         md = f"""### Cost of the leave-one-out cross-validation in every `calibrate` (re-measured)
 
 `python benchmarks/bench_validate.py --timing-only` — {machine()}.  Default `calibrate` (arm + PnP
-data), median of 25 interleaved calls each, with the cross-validation and with it replaced by a
-no-op (the time before it existed):
+data), median of 25 interleaved calls each (CPU time), the result's `cross_validation` read (it is
+computed when first read), with the cross-validation and with it replaced by a no-op:
 
 {table(["stations", "calibrate without [ms]", "calibrate with [ms]", "ratio"], tim)}
 """
@@ -206,8 +207,8 @@ Data sets that raised: {sum(res[k][1] for k in res)}.
 
 ### Cost of the leave-one-out cross-validation in every `calibrate`
 
-Default `calibrate` (arm + PnP data), median of {3 if args.quick else 15} interleaved calls each, with the
-cross-validation and with it replaced by a no-op (the time before it existed):
+Default `calibrate` (arm + PnP data), median of {3 if args.quick else 15} interleaved calls each (CPU time), with
+the cross-validation and with it replaced by a no-op (the time before it existed):
 
 {table(["stations", "calibrate without [ms]", "calibrate with [ms]", "ratio"], tim)}
 """
