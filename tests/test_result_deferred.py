@@ -130,3 +130,16 @@ def test_field_default_and_assignment():
     assert cal.cross_validation == {"skipped": "x"}
     cal.cross_validation = result.Deferred(dict, skipped="y")
     assert cal.cross_validation == {"skipped": "y"}
+
+
+def test_given_noise_cannot_change_afterwards():
+    """The deferred cross-validation keeps the given noise object itself: that is safe because a
+    Noise is frozen and its arrays are read-only (what this test guards)."""
+    cov = np.stack([np.diag([SR**2] * 3 + [ST**2] * 3)] * 8)
+    noise = refine.Noise(robot_rot=np.radians(0.03), robot_trans=5e-4, sensor_cov=cov)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        noise.sensor_cov = cov
+    with pytest.raises(ValueError):
+        noise.sensor_cov[0, 0, 0] = 1.0
+    with pytest.raises(ValueError):
+        noise.subset(np.ones(8, bool)).sensor_cov[0, 0, 0] = 1.0

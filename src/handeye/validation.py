@@ -1322,6 +1322,7 @@ def deferred_cross_validation(base_T_gripper, cam_T_target, rf, **kwargs):
     fit = types.SimpleNamespace(X=np.array(rf.X, float), Z=np.array(rf.Z, float), scale=rf.scale,
                                 scale_std=rf.scale_std, kind=rf.kind,
                                 theta=None if rf.theta is None else np.array(rf.theta, float))
+    # (a given noise is kept as it is: refinement.Noise is frozen, its arrays read-only)
     kw = {k: (np.array(v) if isinstance(v, np.ndarray) else v) for k, v in kwargs.items()}
     return Deferred(cross_validation_of_fit, np.array(base_T_gripper, float), np.array(cam_T_target, float), fit, **kw)
 
