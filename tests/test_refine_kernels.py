@@ -153,6 +153,16 @@ def test_model_kernel_equals_numpy(setup, estimate_scale, monkeypatch, rng):
     assert J.shape == Jk.shape == (40, 6, 13 if estimate_scale else 12) and Jn.shape == Jnk.shape == (40, 6, 12)
     for a, b in ((r, rk), (J, Jk), (Jn, Jnk)):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())
+    r2, r2k = _both(monkeypatch, lambda: model._residual_vectors(P, C, X, Z, 0.93))
+    np.testing.assert_array_equal(r2, r)
+    np.testing.assert_array_equal(r2k, rk)
+    # the kernel writes every entry of the arrays it is given (the refinement reuses them)
+    monkeypatch.setenv("HANDEYE_KERNELS", "numba")
+    out = tuple(np.full_like(a, np.nan) for a in (Jk, Jnk, rk))
+    got = model._model(P, C, X, Z, 0.93, setup, estimate_scale, out=out)
+    assert all(g is o for g, o in zip(got, out))
+    for a, b in zip(got, (Jk, Jnk, rk)):
+        np.testing.assert_array_equal(a, b)
 
 
 def _linearization(rng, n, setup, kind="auto", p_fixed=None):
@@ -176,6 +186,10 @@ def test_covariance_factor_and_sums_kernels_equal_numpy(kind, setup, monkeypatch
     f, fk = _both(monkeypatch, lambda: V._factor(S))
     np.testing.assert_allclose(fk[0], f[0], rtol=1e-10, atol=1e-12 * np.abs(f[0]).max())
     assert abs(fk[1] - f[1]) < 1e-10 * abs(f[1]) and np.array_equal(fk[2], f[2])
+    g, gk = _both(monkeypatch, lambda: V._factor_components(theta, E, Jall))
+    for a in (g, gk):
+        np.testing.assert_allclose(a[0], f[0], rtol=1e-10, atol=1e-12 * np.abs(f[0]).max())
+        assert abs(a[1] - f[1]) < 1e-10 * abs(f[1]) and np.array_equal(a[2], f[2])
     Pinv = f[0]
     (H, b, d2), (Hk, bk, d2k) = _both(monkeypatch, lambda: V._weighted_sums(Pinv, J, r, w))
     for a, c in ((H, Hk), (b, bk), (d2, d2k)):
@@ -198,6 +212,11 @@ def test_factor_kernel_refuses_what_numpy_refuses(monkeypatch, rng):
     S = V.component_covariance(theta, E, Jall)
     S[4] = -S[4]                                               # one station not positive definite
     f, fk = _both(monkeypatch, lambda: V._factor(S))
+    assert f is None and fk is None
+    th = theta.copy()
+    th[:2] = 0.0
+    th[2:] = -th[2:]                                           # negative variances: none is
+    f, fk = _both(monkeypatch, lambda: V._factor_components(th, E, Jall))
     assert f is None and fk is None
     S = V.component_covariance(theta, E, Jall)
     u = np.full(6, 0.4) + rng.uniform(0, 0.01, 6)

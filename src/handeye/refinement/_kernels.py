@@ -34,7 +34,7 @@ from ..errors import OptionError
 
 #: Stations from which ``HANDEYE_KERNELS=auto`` uses the numba kernels (where they pay back numba's
 #: import; measured in ``benchmarks/bench_large.py``).
-NUMBA_MIN_STATIONS = 5000
+NUMBA_MIN_STATIONS = 10000
 
 #: The environment variable and its values.
 ENV = "HANDEYE_KERNELS"
@@ -52,13 +52,21 @@ def numba_available() -> bool:
     return _available
 
 
+_parsed: tuple = (None, "auto")
+
+
 def backend() -> str:
-    """The value of ``HANDEYE_KERNELS`` (``auto`` when unset); an :class:`~handeye.errors.OptionError`
-    naming the accepted values otherwise."""
-    mode = os.environ.get(ENV, "auto").strip().lower() or "auto"
-    if mode not in CHOICES:
-        raise OptionError(f"{ENV}={os.environ.get(ENV)!r}: expected one of {', '.join(CHOICES)}")
-    return mode
+    """The value of ``HANDEYE_KERNELS`` (``auto`` when unset), read at every call (so that it can be
+    changed in a running process); an :class:`~handeye.errors.OptionError` naming the accepted
+    values otherwise."""
+    global _parsed
+    raw = os.environ.get(ENV)
+    if raw != _parsed[0]:
+        mode = (raw or "auto").strip().lower() or "auto"
+        if mode not in CHOICES:
+            raise OptionError(f"{ENV}={raw!r}: expected one of {', '.join(CHOICES)}")
+        _parsed = (raw, mode)
+    return _parsed[1]
 
 
 def use_numba(n: int) -> bool:
@@ -87,9 +95,19 @@ def _f(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=float)
 
 
-def model(P, C, X, Z, s, setup, estimate_scale):
-    """``(J, J_all, r)`` of :func:`handeye.refinement.model._model`."""
-    return _k().model(_f(P), _f(C), _f(X), _f(Z), float(s), setup == "eye_in_hand", 13 if estimate_scale else 12)
+def model(P, C, X, Z, s, setup, estimate_scale, out=None):
+    """``(J, J_all, r)`` of :func:`handeye.refinement.model._model`; ``out``: arrays of those shapes
+    to write them into (the previous iteration's, no longer needed), or None."""
+    n = len(P)
+    if out is None or out[0].shape != (n, 6, 13 if estimate_scale else 12):
+        out = (np.empty((n, 6, 13 if estimate_scale else 12)), np.empty((n, 6, 12)), np.empty((n, 6)))
+    _k().model(_f(P), _f(C), _f(X), _f(Z), float(s), setup == "eye_in_hand", *out)
+    return out
+
+
+def residuals(P, C, X, Z, s):
+    """:func:`handeye.refinement.model._residual_vectors`."""
+    return _k().residuals(_f(P), _f(C), _f(X), _f(Z), float(s))
 
 
 def component_covariance(v, Jall):
@@ -103,6 +121,12 @@ def factor(S):
     return (Pinv, float(logdet), bad) if ok else None
 
 
+def factor_components(v, Jall):
+    """:func:`handeye.refinement.variance._factor_components` with ``v = theta E``."""
+    Pinv, logdet, bad, ok = _k().factor_components(_f(v), _f(Jall))
+    return (Pinv, float(logdet), bad) if ok else None
+
+
 def weighted_sums(Pinv, J, r, w):
     """:func:`handeye.refinement.variance._weighted_sums`."""
     return _k().weighted_sums(_f(Pinv), _f(J), _f(r), _f(w))
@@ -113,7 +137,8 @@ def column_sums(Jall, J, P, w, Hinv, r=None, hb=None):
     p = J.shape[-1]
     rr = _f(r) if r is not None else np.zeros((len(J), 6))
     hh = _f(hb) if hb is not None else np.zeros(p)
-    UU, UQ, Zc, gw, gy, UY, yY = _k().column_sums(_f(Jall), _f(J), _f(P), _f(w), _f(Hinv), rr, hh,
+    R = np.linalg.cholesky(0.5 * (Hinv + Hinv.T))
+    UU, UQ, Zc, gw, gy, UY, yY = _k().column_sums(_f(Jall), _f(J), _f(P), _f(w), R, rr, hh,
                                                    r is not None, r is not None and hb is not None)
     out = {"UU": UU, "UQ": UQ, "Zc": Zc}
     if r is not None:

@@ -56,45 +56,67 @@ def _log_quat(M, out):
 
 
 @numba.njit(**_JIT)
-def model(P, C, X, Z, s, eye_in_hand, p):
-    """Residuals (2) and Jacobians (3), (4) of :mod:`handeye.refinement.model`
-    (:func:`~handeye.refinement.model._jacobians` with ``stacked=True``)."""
+def _residual(P, C, X, Z, s, i, q, tZi, RPX, RCZ, M, phi):
+    """Residual (2) of station ``i`` of :mod:`handeye.refinement.model` (``q``, ``t_Zi``, ``R_P R_X``
+    and ``phi`` written into the scratch arrays)."""
+    RX, tX, RZ = X[:3, :3], X[:3, 3], Z[:3, :3]
+    for a in range(3):
+        q[a] = tX[a]
+        for b in range(3):
+            q[a] += s * RX[a, b] * C[i, b, 3]
+    for a in range(3):
+        tZi[a] = P[i, a, 3]
+        for b in range(3):
+            tZi[a] += P[i, a, b] * q[b]
+            acc = 0.0
+            acc2 = 0.0
+            for c in range(3):
+                acc += P[i, a, c] * RX[c, b]
+                acc2 += C[i, a, c] * RZ[b, c]
+            RPX[a, b] = acc
+            RCZ[a, b] = acc2
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += RPX[a, c] * RCZ[c, b]
+            M[a, b] = acc
+    _log_quat(M, phi)
+
+
+@numba.njit(**_JIT)
+def residuals(P, C, X, Z, s):
+    """Residuals (2) of :mod:`handeye.refinement.model` (:func:`~handeye.refinement.model._residual_vectors`)."""
     n = P.shape[0]
-    J = np.zeros((n, 6, p))
-    Jn = np.zeros((n, 6, 12))
     r = np.empty((n, 6))
-    RX, tX, RZ, tZ = X[:3, :3], X[:3, 3], Z[:3, :3], Z[:3, 3]
-    q = np.empty(3)
-    tZi = np.empty(3)
-    RPX = np.empty((3, 3))
-    RCZ = np.empty((3, 3))
-    M = np.empty((3, 3))
-    phi = np.empty(3)
+    q, tZi, phi = np.empty(3), np.empty(3), np.empty(3)
+    RPX, RCZ, M = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for i in range(n):
+        _residual(P, C, X, Z, s, i, q, tZi, RPX, RCZ, M, phi)
+        for a in range(3):
+            r[i, a] = phi[a]
+            r[i, 3 + a] = tZi[a] - Z[a, 3]
+    return r
+
+
+@numba.njit(**_JIT)
+def model(P, C, X, Z, s, eye_in_hand, J, Jn, r):
+    """Residuals (2) and Jacobians (3), (4) of :mod:`handeye.refinement.model`
+    (:func:`~handeye.refinement.model._jacobians` with ``stacked=True``), written into ``J``
+    ``(N, 6, p)``, ``Jn`` ``(N, 6, 12)`` and ``r`` ``(N, 6)`` (every entry)."""
+    n, p = J.shape[0], J.shape[2]
+    tX, tZ = X[:3, 3], Z[:3, 3]
+    q, tZi, phi = np.empty(3), np.empty(3), np.empty(3)
+    RPX, RCZ, M = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     Jli = np.empty((3, 3))
     JliRP = np.empty((3, 3))
     for i in range(n):
-        for a in range(3):
-            q[a] = tX[a]
-            for b in range(3):
-                q[a] += s * RX[a, b] * C[i, b, 3]
-        for a in range(3):
-            tZi[a] = P[i, a, 3]
-            for b in range(3):
-                tZi[a] += P[i, a, b] * q[b]
-                acc = 0.0
-                acc2 = 0.0
-                for c in range(3):
-                    acc += P[i, a, c] * RX[c, b]
-                    acc2 += C[i, a, c] * RZ[b, c]
-                RPX[a, b] = acc
-                RCZ[a, b] = acc2
-        for a in range(3):
-            for b in range(3):
-                acc = 0.0
-                for c in range(3):
-                    acc += RPX[a, c] * RCZ[c, b]
-                M[a, b] = acc
-        _log_quat(M, phi)
+        for a in range(6):
+            for b in range(p):
+                J[i, a, b] = 0.0
+            for b in range(12):
+                Jn[i, a, b] = 0.0
+        _residual(P, C, X, Z, s, i, q, tZi, RPX, RCZ, M, phi)
         # inverse left Jacobian (handeye.se3.left_jacobian_inv_so3)
         th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
         th = math.sqrt(th2)
@@ -103,7 +125,7 @@ def model(P, C, X, Z, s, eye_in_hand, p):
         else:
             coef = 1.0 / th2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
         x, y, z = phi[0], phi[1], phi[2]
-        # K = [phi]x, K^2 = phi phi^T - th2 I
+        # I - [phi]x / 2 + coef [phi]x^2, with [phi]x^2 = phi phi^T - th2 I
         Jli[0, 0] = 1.0 + coef * (x * x - th2)
         Jli[1, 1] = 1.0 + coef * (y * y - th2)
         Jli[2, 2] = 1.0 + coef * (z * z - th2)
@@ -129,12 +151,11 @@ def model(P, C, X, Z, s, eye_in_hand, p):
                 Jn[i, a, 6 + b] = acc2                      # sensor rotation
                 Jn[i, 3 + a, 9 + b] = s * RPX[a, b]         # sensor translation
             J[i, 3 + a, 9 + a] = -1.0                       # d t / d t_Z
-        # -R_P [u]x for u = q - t_X (J) and u = q (eye-in-hand robot): column b of R_P [u]x is
-        # R_P (e_b x u)... written out: ([u]x)[c, b] = -eps_cbk u_k
+        # -R_P [u]x, u = q - t_X; row a of R_P [u]x is (p_a1 u_z - p_a2 u_y, p_a2 u_x - p_a0 u_z,
+        # p_a0 u_y - p_a1 u_x) with p_a the row a of R_P
         ux, uy, uz = q[0] - tX[0], q[1] - tX[1], q[2] - tX[2]
         for a in range(3):
             pa0, pa1, pa2 = P[i, a, 0], P[i, a, 1], P[i, a, 2]
-            # (R_P [u]x)[a, :] = [pa1 uz - pa2 uy, pa2 ux - pa0 uz, pa0 uy - pa1 ux]
             J[i, 3 + a, 0] = -(pa1 * uz - pa2 * uy)
             J[i, 3 + a, 1] = -(pa2 * ux - pa0 * uz)
             J[i, 3 + a, 2] = -(pa0 * uy - pa1 * ux)
@@ -163,7 +184,6 @@ def model(P, C, X, Z, s, eye_in_hand, p):
             Jn[i, 3, 1], Jn[i, 3, 2] = -tz, ty
             Jn[i, 4, 0], Jn[i, 4, 2] = tz, -tx
             Jn[i, 5, 0], Jn[i, 5, 1] = -ty, tx
-    return J, Jn, r
 
 
 @numba.njit(**_JIT)
@@ -183,6 +203,47 @@ def component_covariance(v, Jall):
 
 
 @numba.njit(**_JIT)
+def _factor_station(S, i, Pinv, L, Li, d):
+    """:func:`handeye.refinement.variance._factor` of ``S`` (6, 6) into ``Pinv[i]``: returns
+    ``(log det S, smallest squared scaled pivot)``, the pivot -1 when not positive definite."""
+    for a in range(6):
+        d[a] = math.sqrt(max(S[a, a], 1e-300))
+    pmin = np.inf
+    for a in range(6):
+        for b in range(a + 1):
+            acc = S[a, b] / (d[a] * d[b])
+            for c in range(b):
+                acc -= L[a, c] * L[b, c]
+            if a == b:
+                if not acc > 0.0:
+                    return 0.0, -1.0
+                L[a, a] = math.sqrt(acc)
+                pmin = min(pmin, acc)
+            else:
+                L[a, b] = acc / L[b, b]
+    logdet = 0.0
+    for a in range(6):
+        logdet += 2.0 * math.log(L[a, a] * d[a])
+    # inverse of the lower triangular factor
+    for a in range(6):
+        Li[a, a] = 1.0 / L[a, a]
+        for b in range(a):
+            acc = 0.0
+            for c in range(b, a):
+                acc -= L[a, c] * Li[c, b]
+            Li[a, b] = acc / L[a, a]
+    for a in range(6):
+        for b in range(a + 1):
+            acc = 0.0
+            for c in range(a, 6):
+                acc += Li[c, a] * Li[c, b]
+            acc /= d[a] * d[b]
+            Pinv[i, a, b] = acc
+            Pinv[i, b, a] = acc
+    return logdet, pmin
+
+
+@numba.njit(**_JIT)
 def factor(S):
     """:func:`handeye.refinement.variance._factor`: ``Sigma^-1``, ``log det Sigma`` and the stations
     with scaled pivots under 1e-14, by the Cholesky factor of the diagonally scaled ``Sigma``;
@@ -190,45 +251,45 @@ def factor(S):
     n = S.shape[0]
     Pinv = np.empty((n, 6, 6))
     bad = np.zeros(n, dtype=np.bool_)
-    L = np.zeros((6, 6))
-    Li = np.zeros((6, 6))
-    d = np.empty(6)
+    L, Li, d = np.zeros((6, 6)), np.zeros((6, 6)), np.empty(6)
+    logdet = 0.0
+    for i in range(n):
+        ld, pmin = _factor_station(S[i], i, Pinv, L, Li, d)
+        if pmin < 0.0:
+            return Pinv, 0.0, bad, False
+        logdet += ld
+        bad[i] = pmin <= 1e-14
+    return Pinv, logdet, bad, True
+
+
+@numba.njit(**_JIT)
+def factor_components(v, Jall):
+    """:func:`handeye.refinement.variance._factor_components`: :func:`factor` of
+    ``Sigma_i = J_all diag(v) J_all^T`` (:func:`component_covariance`), station by station,
+    without the ``(N, 6, 6)`` array of the covariances."""
+    n = Jall.shape[0]
+    Pinv = np.empty((n, 6, 6))
+    bad = np.zeros(n, dtype=np.bool_)
+    L, Li, d = np.zeros((6, 6)), np.zeros((6, 6)), np.empty(6)
+    S = np.empty((6, 6))
+    Jv = np.empty((6, 12))
     logdet = 0.0
     for i in range(n):
         for a in range(6):
-            d[a] = math.sqrt(max(S[i, a, a], 1e-300))
-        pmin = np.inf
+            for c in range(12):
+                Jv[a, c] = Jall[i, a, c] * v[c]
         for a in range(6):
             for b in range(a + 1):
-                acc = S[i, a, b] / (d[a] * d[b])
-                for c in range(b):
-                    acc -= L[a, c] * L[b, c]
-                if a == b:
-                    if not acc > 0.0:
-                        return Pinv, 0.0, bad, False
-                    L[a, a] = math.sqrt(acc)
-                    pmin = min(pmin, acc)
-                else:
-                    L[a, b] = acc / L[b, b]
-        for a in range(6):
-            logdet += 2.0 * math.log(L[a, a] * d[a])
+                acc = 0.0
+                for c in range(12):
+                    acc += Jv[a, c] * Jall[i, b, c]
+                S[a, b] = acc
+                S[b, a] = acc
+        ld, pmin = _factor_station(S, i, Pinv, L, Li, d)
+        if pmin < 0.0:
+            return Pinv, 0.0, bad, False
+        logdet += ld
         bad[i] = pmin <= 1e-14
-        # inverse of the lower triangular factor
-        for a in range(6):
-            Li[a, a] = 1.0 / L[a, a]
-            for b in range(a):
-                acc = 0.0
-                for c in range(b, a):
-                    acc -= L[a, c] * Li[c, b]
-                Li[a, b] = acc / L[a, a]
-        for a in range(6):
-            for b in range(a + 1):
-                acc = 0.0
-                for c in range(a, 6):
-                    acc += Li[c, a] * Li[c, b]
-                acc /= d[a] * d[b]
-                Pinv[i, a, b] = acc
-                Pinv[i, b, a] = acc
     return Pinv, logdet, bad, True
 
 
@@ -299,9 +360,10 @@ def _station_blocks(Jall, J, P, w, i, WJa, U, Y):
 
 
 @numba.njit(**_JIT)
-def column_sums(Jall, J, P, w, Hinv, r, hb, with_r, with_hb):
+def column_sums(Jall, J, P, w, R, r, hb, with_r, with_hb):
     """:func:`handeye.refinement.variance._column_sums` (``UU``, ``UQ``, ``Zc``, ``gw``, ``gy``,
-    ``UY``, ``yY``), one pass over the stations."""
+    ``UY``, ``yY``), one pass over the stations; ``R`` is the lower Cholesky factor of ``H^-1``
+    (``Q_i = (Y_i R)(Y_i R)^T``, half the products of ``Y_i H^-1 Y_i^T``)."""
     n, p = J.shape[0], J.shape[2]
     UU = np.zeros((12, 12))
     UQ = np.zeros((12, 12))
@@ -322,14 +384,14 @@ def column_sums(Jall, J, P, w, Hinv, r, hb, with_r, with_hb):
         for c in range(12):
             for k in range(p):
                 acc = 0.0
-                for m in range(p):
-                    acc += Y[c, m] * Hinv[m, k]
+                for m in range(k, p):
+                    acc += Y[c, m] * R[m, k]
                 YH[c, k] = acc
         for c in range(12):
             for d in range(c + 1):
                 acc = 0.0
                 for k in range(p):
-                    acc += YH[c, k] * Y[d, k]
+                    acc += YH[c, k] * YH[d, k]
                 u = U[c, d]
                 UU[c, d] += u * u
                 UQ[c, d] += u * acc

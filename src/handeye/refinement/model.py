@@ -40,13 +40,21 @@ import numpy as np
 
 from .. import se3
 from ..motions import robot_poses
+from . import _kernels
 
 
 def station_residuals(base_T_gripper, cam_T_target, X, Z, *, setup: str = "eye_in_hand", scale: float = 1.0):
     """Residuals ``r_i = [Log(R_Zi R_Z^T), t_Zi - t_Z]`` ``(N, 6)`` (see module docstring)."""
     P = robot_poses(np.asarray(base_T_gripper, float), setup)
     C = np.asarray(cam_T_target, float)
-    return _residuals(P, C, X, Z, scale)[0]
+    return _residual_vectors(P, C, X, Z, scale)
+
+
+def _residual_vectors(P, C, X, Z, s):
+    """The residuals (2) alone ``(N, 6)`` (the compiled kernel on many stations)."""
+    if _kernels.use_numba(len(P)):
+        return _kernels.residuals(P, C, X, Z, s)
+    return _residuals(P, C, X, Z, s)[0]
 
 
 def _log_so3(R: np.ndarray) -> np.ndarray:
@@ -125,14 +133,13 @@ def _jacobians(P, C, X, Z, s, setup, estimate_scale, cache=None, stacked=False):
     return J, np.ascontiguousarray(Jg), np.ascontiguousarray(Js), r
 
 
-def _model(P, C, X, Z, s, setup, estimate_scale):
+def _model(P, C, X, Z, s, setup, estimate_scale, out=None):
     """``(J, J_all, r)`` of :func:`_jacobians` (``stacked``): the refinement's one evaluation of the
     model per iteration; on many stations the compiled kernel of :mod:`handeye.refinement._kernels`
-    (the same formulas (2)-(4), station by station)."""
-    from . import _kernels
-
+    (the same formulas (2)-(4), station by station), which writes into ``out`` (the previous
+    iteration's arrays, when given and no longer needed)."""
     if _kernels.use_numba(len(P)):
-        return _kernels.model(P, C, X, Z, s, setup, estimate_scale)
+        return _kernels.model(P, C, X, Z, s, setup, estimate_scale, out)
     return _jacobians(P, C, X, Z, s, setup, estimate_scale, stacked=True)
 
 

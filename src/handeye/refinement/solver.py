@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import DegenerateMotionError, HandEyeError
 from ..motions import robot_poses
-from .model import _jacobians, _model, _quad, _residuals, _retract
+from .model import _jacobians, _model, _quad, _residual_vectors, _retract
 from ..noise import KINDS, Noise, as_noise
 from .variance import (
     sigma_stds,
@@ -16,6 +16,7 @@ from .variance import (
     _COMPONENTS,
     _evaluate,
     _factor,
+    _factor_components,
     _weighted_sums,
     _reml_newton_step_columns,
     _reml_terms_columns,
@@ -240,14 +241,18 @@ def refine(
                 f"(6 N - {p} = {dof}); give the noise (handeye.Noise) or record more stations",
                 "too_few_motions")
 
-    def covs(J_g, J_s, theta):
+    def covs(Jall, theta):
         if given:
+            J_g, J_s = Jall[:, :, :6], Jall[:, :, 6:]
             return J_g @ Cg @ np.swapaxes(J_g, -1, -2) + J_s @ Cs @ np.swapaxes(J_s, -1, -2)
-        return component_covariance(theta, E, np.concatenate([J_g, J_s], -1))
+        return component_covariance(theta, E, Jall)
 
     def inverse(S, factored=None):
-        f = _factor(S) if factored is None else factored
+        """``Sigma^-1`` of the covariances ``S`` (a function of none: formed only to name a
+        station whose covariance is singular, when ``factored``, their :func:`_factor`, is given)."""
+        f = (_factor(S) if factored is None else factored) if not callable(S) else factored
         if f is None or f[2].any():
+            S = S() if callable(S) else S
             d = np.sqrt(np.clip(np.diagonal(S, axis1=1, axis2=2), 1e-300, None))
             bad = f[2] if f is not None else np.linalg.eigvalsh(S / (d[:, :, None] * d[:, None, :]))[:, 0] <= 1e-14
             lam = np.linalg.eigvalsh(S)
@@ -258,10 +263,8 @@ def refine(
                 "least one of the two poses")
         return f[0]
 
-    J, Jall, r = _model(P, C, X, Z, s, setup, estimate_scale)
-    Jg, Js = Jall[:, :, :6], Jall[:, :, 6:]
-    if basis is not None:
-        J = J @ basis
+    Jm, Jall, r = _model(P, C, X, Z, s, setup, estimate_scale)
+    J = Jm if basis is None else Jm @ basis
     theta = None
     if not given:
         # isotropic start: rotation and translation residual variances split between the poses
@@ -293,11 +296,10 @@ def refine(
             # one REML (Fisher-scoring) step of the variance components at the current
             # linearization, then a Gauss-Newton step with the new weights: the two converge
             # together, so the result does not depend on where X started.
-            S0 = component_covariance(theta, E, Jall)
-            f0 = _factor(S0)
-            Pinv = inverse(S0, f0)
+            f0 = _factor_components(theta, E, Jall)
+            Pinv = inverse(lambda: component_covariance(theta, E, Jall), f0)
             w = np.ones(n) if loss == "linear" else _robust_weights(_quad(r, Pinv), loss)
-            ev0 = _evaluate(S0, r, J, w, factored=f0)
+            ev0 = _evaluate(None, r, J, w, factored=f0)
             try:
                 newton, fisher = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, H=ev0["H"],
                                                            b=ev0["b"], hb=ev0["hb"],
@@ -318,18 +320,18 @@ def refine(
             ev = None
             if newton is not None:
                 new = np.clip(newton, theta / 100.0, theta * 100.0)
-                ev = _evaluate(component_covariance(new, E, Jall), r, J, w)
+                ev = _evaluate(None, r, J, w, factored=_factor_components(new, E, Jall))
                 if ev is not None and not ev["loglik"] >= l0 - 1e-9 * abs(l0):
                     ev = None
             if ev is None:
                 new = np.clip(fisher(), theta / 100.0, theta * 100.0)
                 for _ in range(20):
-                    ev = _evaluate(component_covariance(new, E, Jall), r, J, w)
+                    ev = _evaluate(None, r, J, w, factored=_factor_components(new, E, Jall))
                     if ev is not None and ev["loglik"] >= l0 - 1e-9 * abs(l0):
                         break
                     ev = None
                     new = np.sqrt(new * theta)
-            del ev0, newton, fisher, S0, f0     # (N, 6, 6) arrays
+            del ev0, newton, fisher, f0     # (N, 6, 6) arrays
             # change relative to the largest component of the same unit (rad^2 or m^2)
             unit = np.array([idx[0] < 3 for _, idx in _COMPONENTS[kind]])
             ref = np.where(unit, new[unit].max(), new[~unit].max() if (~unit).any() else 1.0)
@@ -338,7 +340,7 @@ def refine(
             # the accepted step's evaluation holds Sigma^-1, H and g at the new components
             Pinv = inverse(component_covariance(theta, E, Jall)) if ev is None or ev["bad"].any() else ev["Pinv"]
         else:
-            Pinv = inverse(covs(Jg, Js, theta))
+            Pinv = inverse(covs(Jall, theta))
             dtheta = 0.0
             ev = None
         w = np.ones(n) if loss == "linear" else _robust_weights(_quad(r, Pinv), loss)
@@ -356,10 +358,9 @@ def refine(
         Z = _retract(Z, delta[6:12])
         if estimate_scale:
             s = s + delta[12]
-        J, Jall, r = _model(P, C, X, Z, s, setup, estimate_scale)
-        Jg, Js = Jall[:, :, :6], Jall[:, :, 6:]
-        if basis is not None:
-            J = J @ basis
+        # (the last linearization's arrays are not needed any more: the kernels write into them)
+        Jm, Jall, r = _model(P, C, X, Z, s, setup, estimate_scale, out=(Jm, Jall, r))
+        J = Jm if basis is None else Jm @ basis
         step = float(np.max(np.abs(delta[:12]) / (1.0 + np.abs(np.concatenate([X[:3, 3], Z[:3, 3]])).max())))
         frozen = given or (noise_updates is not None and it >= noise_updates)
         if step < tol and (frozen or dtheta < noise_tol):
@@ -367,7 +368,7 @@ def refine(
             break
 
     # final noise model, information and covariance at the optimum
-    S = covs(Jg, Js, theta)
+    S = covs(Jall, theta)
     Pinv = inverse(S)
     d2 = _quad(r, Pinv)
     w = _robust_weights(d2, loss)
@@ -380,7 +381,7 @@ def refine(
     H, _, _ = _weighted_sums(Pinv, J, r, w)
     cov = np.linalg.inv(H)
     cov = 0.5 * (cov + cov.T)
-    r0 = _residuals(P, C, X_init, Z_init, s_init)[0]
+    r0 = _residual_vectors(P, C, X_init, Z_init, s_init)
     cost0 = float(_quad(r0, Pinv).sum())
     if given:
         desc = {"model": "given", "level": "given", "pose_noise": noise.to_dict()}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import noise as _noise
+from . import _kernels
 
 
 #: Smallest variance (rad^2 or m^2) a component may take, so exact data keep finite weights.
@@ -132,8 +133,6 @@ def component_columns(kind: str) -> np.ndarray:
 def component_covariance(theta, E, Jall) -> np.ndarray:
     """``Sigma_i = sum_k theta_k M_ik = J_all diag(theta E) J_all^T`` ``(N, 6, 6)`` (the compiled
     kernel on many stations)."""
-    from . import _kernels
-
     if Jall.shape[1:] == (6, 12) and _kernels.use_numba(len(Jall)):
         return _kernels.component_covariance(np.asarray(theta, float) @ E, Jall)
     return (Jall * (theta @ E)) @ np.swapaxes(Jall, -1, -2)
@@ -154,8 +153,6 @@ def _column_sums(Jall, J, P, w, Hinv, r=None, hb=None):
     and ``yY = sum y Y^T``-rows (``sum_i y_i[c] Y_i[c]``, (12, p)); ``o`` the elementwise product.
     One pass over the stations (in blocks of :data:`TERMS_BLOCK`), or the compiled kernel of
     :mod:`handeye.refinement._kernels` on many stations (the same sums)."""
-    from . import _kernels
-
     if Jall.shape[1:] == (6, 12) and _kernels.use_numba(len(J)):
         return _kernels.column_sums(Jall, J, P, w, Hinv, r, hb)
     p = J.shape[-1]
@@ -227,8 +224,6 @@ def kenward_roger_sum(E, Jall, J, P, w, Wt):
     ``J_all``: ``B_kl = sum_i Y_i^T (U_i o 1[S_k, S_l]) Y_i``, so the weighted sum is
     ``sum_i Y_i^T (U_i o Omega) Y_i`` with ``Omega = E^T Wt E`` (12 x 12): the Kenward-Roger term
     without the (K, K, p, p) array."""
-    from . import _kernels
-
     Om = E.T @ Wt @ E
     if Jall.shape[1:] == (6, 12) and _kernels.use_numba(len(J)):
         return _kernels.kr_sum(Jall, J, P, w, Om)
@@ -405,8 +400,6 @@ def _factor(S: np.ndarray):
     factor of the diagonally scaled ``Sigma`` (``bad``: stations whose scaled pivots are under
     1e-14); None when one is not positive definite.  On many stations the compiled kernel of
     :mod:`handeye.refinement._kernels` (the same formula, station by station)."""
-    from . import _kernels
-
     if S.shape[-1] == 6 and _kernels.use_numba(len(S)):
         return _kernels.factor(S)
     d = np.sqrt(np.maximum(np.diagonal(S, axis1=1, axis2=2), 1e-300))
@@ -421,11 +414,17 @@ def _factor(S: np.ndarray):
     return (np.swapaxes(Li, -1, -2) @ Li) / dd, logdet, piv.min(1) ** 2 <= 1e-14
 
 
+def _factor_components(theta, E, Jall):
+    """:func:`_factor` of :func:`component_covariance` (on many stations one compiled kernel,
+    which never forms the ``(N, 6, 6)`` covariances)."""
+    if Jall.shape[1:] == (6, 12) and _kernels.use_numba(len(Jall)):
+        return _kernels.factor_components(np.asarray(theta, float) @ E, Jall)
+    return _factor(component_covariance(theta, E, Jall))
+
+
 def _weighted_sums(Pinv, J, r, w):
     """``H = sum_i w_i J_i^T Sigma_i^-1 J_i``, ``b = sum_i w_i J_i^T Sigma_i^-1 r_i`` and the squared
     Mahalanobis residuals ``d2_i = r_i^T Sigma_i^-1 r_i`` (the compiled kernel on many stations)."""
-    from . import _kernels
-
     if Pinv.shape[-1] == 6 and _kernels.use_numba(len(J)):
         return _kernels.weighted_sums(Pinv, J, r, w)
     p = J.shape[-1]
