@@ -193,7 +193,7 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
         from . import allpairs
 
         scatter = allpairs.rotation_scatter(m.robot) / M
-        sa, sb = allpairs.motion_translation_sums(m.robot, m.sensor)
+        sa, sb = m.translation_sums()
         la, lb = float(np.sqrt(sa / M)), float(np.sqrt(sb / M))
     else:
         # sum (R_A - I)^T (R_A - I) = 2 M I - S - S^T with S = sum R_A (rotations are orthogonal)
@@ -496,13 +496,14 @@ def _pinv_psd(A: np.ndarray) -> np.ndarray:
     (the singular values are the eigenvalues): ``np.linalg.pinv``'s cutoff (``1e-15`` times the
     largest), with one ``eigh`` instead of an SVD and its checks."""
     w, V = np.linalg.eigh(A)
-    big = np.abs(w) > 1e-15 * np.abs(w).max()
-    return (V * np.where(big, 1.0 / np.where(big, w, 1.0), 0.0)) @ V.T
+    big = np.abs(w) > 1e-15 * np.abs(w).max(axis=-1, keepdims=True)
+    return (V * np.where(big, 1.0 / np.where(big, w, 1.0), 0.0)[..., None, :]) @ np.swapaxes(V, -1, -2)
 
 
 def _leave_one_out(J: np.ndarray | None, r: np.ndarray, P: np.ndarray | None = None) -> np.ndarray:
     """Norms of the leave-one-out residuals ``(I - H_ii)^+ r_i`` of a linear least squares with
-    per-station Jacobian blocks ``J`` ``(N, 3, p)`` and residuals ``r`` ``(N, 3)``, for every station
+    per-station Jacobian blocks ``J`` ``(..., N, 3, p)`` and residuals ``r`` ``(..., N, 3)`` (a leading
+    axis: several least squares at once), for every station
     at once (the PRESS identity: deleting station i changes the fit by a rank-3 downdate, so its
     prediction error is ``(I - H_ii)^-1 r_i`` with ``H_ii = J_i (J^T J)^+ J_i^T``; Cook & Weisberg
     1982, Sec. 2.2; tested against the N explicit refits in tests/test_diagnostics.py).
@@ -512,19 +513,19 @@ def _leave_one_out(J: np.ndarray | None, r: np.ndarray, P: np.ndarray | None = N
     well conditioned (every station of a determined fit) and by the pseudo-inverse otherwise (a
     station with leverage 1 in some direction).
     """
-    if J is None or len(r) > LOO_MAX_STATIONS:
-        return np.sqrt(np.einsum("ni,ni->n", r, r))
+    if J is None or r.shape[-2] > LOO_MAX_STATIONS:
+        return np.sqrt(np.einsum("...ni,...ni->...n", r, r))
     if P is None:
-        P = _pinv_psd(np.einsum("nki,nkj->ij", J, J))
-    H = J @ P @ np.swapaxes(J, -1, -2)                                   # (N, 3, 3)
+        P = _pinv_psd(np.einsum("...nki,...nkj->...ij", J, J))
+    H = J @ P[..., None, :, :] @ np.swapaxes(J, -1, -2)                  # (..., N, 3, 3)
     I_H = np.eye(3) - H
     # |det| >= 1e-6 bounds the condition number (eigenvalues of I - H_ii lie in [0, 1]), so the
     # direct solve equals the pseudo-inverse to ~1e-10
     if (np.abs(se3._det3(I_H)) >= 1e-6).all():
         e = np.linalg.solve(I_H, r[..., None])[..., 0]
     else:
-        e = np.einsum("nij,nj->ni", np.linalg.pinv(I_H), r)
-    return np.sqrt(np.einsum("ni,ni->n", e, e))
+        e = np.einsum("...nij,...nj->...ni", np.linalg.pinv(I_H), r)
+    return np.sqrt(np.einsum("...ni,...ni->...n", e, e))
 
 
 def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int = 4):
@@ -551,21 +552,19 @@ def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int 
     RZ = _nearest_rotation3((K @ RX.ravel()).reshape(3, 3))
     RGX = RG @ RX
     omega = se3.rotvec_from_quat(se3.quat_from_matrix(RZ.T @ RGX @ RC))
-    # Jacobians (N, 3, 6): rotation [R_C^T, -I], translation [R_G, -I]; their normal matrices
-    # from station sums: [[N I, -S^T], [-S, N I]] with S = sum R_C^T (rotation), sum R_G (translation)
-    eye = np.broadcast_to(np.eye(3), RG.shape)
-    Jt = np.concatenate([RG, -eye], axis=2)
+    # Jacobians (N, 3, 6), both least squares stacked: rotation [R_C^T, -I], translation [R_G, -I]
+    J = np.empty((2, n, 3, 6))
+    J[0, :, :, :3] = np.swapaxes(RC, -1, -2)
+    J[1, :, :, :3] = RG
+    J[:, :, :, 3:] = -np.eye(3)
+    P = _pinv_psd(np.einsum("snki,snkj->sij", J, J))
     c = np.einsum("nij,nj->ni", RGX, C[:, :3, 3]) + Gs[:, :3, 3]
     # the minimum-norm least squares (t_X, t_Z): t_X along a common rotation axis is undetermined
     # when every station turns about it (a 4-axis robot's data)
-    Pt = _pinv_psd(np.einsum("nki,nkj->ij", Jt, Jt))
-    theta = -Pt @ np.einsum("nki,nk->i", Jt, c)
-    e = Jt @ theta + c
-    small = n <= LOO_MAX_STATIONS
-    rot = np.degrees(_leave_one_out(np.concatenate([np.swapaxes(RC, -1, -2), -eye], axis=2) if small else None,
-                                    omega))
-    trans = 1e3 * _leave_one_out(Jt, e, Pt)
-    return se3.make(RX, theta[:3]), se3.make(RZ, theta[3:]), rot, trans
+    theta = -P[1] @ np.einsum("nki,nk->i", J[1], c)
+    e = J[1] @ theta + c
+    rot, trans = _leave_one_out(J, np.stack([omega, e]), P)
+    return se3.make(RX, theta[:3]), se3.make(RZ, theta[3:]), np.degrees(rot), 1e3 * trans
 
 
 def _outlier_stations(Gs: np.ndarray, C: np.ndarray, X: np.ndarray):

@@ -257,6 +257,7 @@ class Motions:
     all_pairs: bool = field(default=False, kw_only=True)
     _cache: dict = field(default_factory=dict, repr=False, kw_only=True)
     _formed: dict = field(default_factory=dict, repr=False, kw_only=True)   # this instance's own A, B, pairs
+    _sums: dict = field(default_factory=dict, repr=False, kw_only=True)     # this instance's station sums
 
     A = _stack(0)
     B = _stack(1)
@@ -293,6 +294,16 @@ class Motions:
         if self._A is not None:
             return self._A.shape[-3]
         return self._pairs.shape[-2]
+
+    def translation_sums(self) -> tuple[np.ndarray, np.ndarray]:
+        """``sum |t_A|^2`` and ``sum |t_B|^2`` over all pairs of the stations
+        (:func:`handeye.allpairs.motion_translation_sums`; ``all_pairs`` only), computed once per
+        instance (a scaled copy has its own: they depend on the translations)."""
+        if "translation" not in self._sums:
+            from . import allpairs
+
+            self._sums["translation"] = allpairs.motion_translation_sums(self.robot, self.sensor)
+        return self._sums["translation"]
 
     @property
     def quats(self) -> tuple[np.ndarray, np.ndarray]:

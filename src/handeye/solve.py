@@ -237,9 +237,7 @@ def _length_scale_of(m: motions.Motions) -> np.ndarray:
     """:func:`_length_scale` of the motions of ``m``; for all pairs from station sums."""
     if not m.all_pairs:
         return _length_scale(m.A, m.B)
-    from . import allpairs
-
-    sa, sb = allpairs.motion_translation_sums(m.robot, m.sensor)
+    sa, sb = m.translation_sums()
     L = np.sqrt(0.5 * (sa + sb) / m.n_motions)
     return np.where(L > 0, L, 1.0)
 
