@@ -479,18 +479,6 @@ def median(x) -> float:
     return float(s[k]) if len(s) % 2 else float((s[k - 1] + s[k]) / 2.0)
 
 
-def _nearest_rotation3(M: np.ndarray) -> np.ndarray:
-    """Nearest rotation to one 3x3 matrix, ``U diag(1, 1, det(U V^T)) V^T`` (as
-    :func:`handeye.se3.nearest_rotation`, without its batch handling: called in a loop of 9)."""
-    U, _, Vt = np.linalg.svd(M)
-    R = U @ Vt
-    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
-    if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0:
-        U[:, 2] = -U[:, 2]
-        R = U @ Vt
-    return R
-
-
 def _pinv_psd(A: np.ndarray) -> np.ndarray:
     """Pseudo-inverse of a small symmetric positive semi-definite matrix from its eigendecomposition
     (the singular values are the eigenvalues): ``np.linalg.pinv``'s cutoff (``1e-15`` times the
@@ -547,9 +535,9 @@ def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int 
     K = np.einsum("nij,nlk->ikjl", RG, RC).reshape(9, 9)
     RX = X[:3, :3]
     for _ in range(iterations):
-        RZ = _nearest_rotation3((K @ RX.ravel()).reshape(3, 3))
-        RX = _nearest_rotation3((K.T @ RZ.ravel()).reshape(3, 3))
-    RZ = _nearest_rotation3((K @ RX.ravel()).reshape(3, 3))
+        RZ = se3.nearest_rotation((K @ RX.ravel()).reshape(3, 3))
+        RX = se3.nearest_rotation((K.T @ RZ.ravel()).reshape(3, 3))
+    RZ = se3.nearest_rotation((K @ RX.ravel()).reshape(3, 3))
     RGX = RG @ RX
     omega = se3.rotvec_from_quat(se3.quat_from_matrix(RZ.T @ RGX @ RC))
     # Jacobians (N, 3, 6), both least squares stacked: rotation [R_C^T, -I], translation [R_G, -I]

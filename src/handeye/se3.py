@@ -439,7 +439,16 @@ def nearest_rotation(M) -> np.ndarray:
     ``U diag(1, 1, det(U V^T)) V^T`` of the SVD ``M = U S V^T`` (the orthogonal Procrustes
     solution restricted to SO(3); Umeyama 1991, eq. (39)).
     """
-    U, _, Vt = np.linalg.svd(np.asarray(M, dtype=float))
+    M = np.asarray(M, dtype=float)
+    U, _, Vt = np.linalg.svd(M)
+    if M.shape == (3, 3):
+        # one matrix (a mean, an iteration of a fit): the sign of the determinant from floats
+        R = U @ Vt
+        (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+        if a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) < 0:
+            U[:, 2] = -U[:, 2]
+            R = U @ Vt
+        return R
     d = np.sign(np.linalg.det(U @ Vt))
     d = np.where(d == 0, 1.0, d)
     U = U.copy()
