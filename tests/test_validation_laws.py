@@ -245,3 +245,23 @@ def test_information_of_simulated_components_equals_explicit():
             H = sum(m.J_fit[i].T @ np.linalg.inv(Sb[i]) @ m.J_fit[i] for i in range(len(m.J_fit)))
             np.testing.assert_allclose(V._information_inv(m, theta[b:b + 1])[0], np.linalg.inv(H), rtol=1e-7,
                                        atol=1e-9 * np.abs(np.linalg.inv(H)).max())
+
+
+def test_cross_validation_in_threads_equals_serial():
+    """Calibrations cross-validated in several threads at once (the kept draws are shared)
+    give the serial results."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = seeded(410)
+    data = [_stations(rng, n, "eye_in_hand") for n in (6, 7, 8, 9, 10, 11)]
+
+    def cv(st):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return handeye.calibrate(st.base_T_gripper, st.cam_T_target).cross_validation
+
+    want = [cv(st) for st in data]
+    V._loo_z.clear()
+    with ThreadPoolExecutor(4) as ex:
+        got = list(ex.map(cv, data * 2))
+    assert got == want * 2

@@ -78,6 +78,7 @@ Touch test (:func:`touch`)
 from __future__ import annotations
 
 import dataclasses
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -1335,6 +1336,7 @@ LOO_Z_BYTES = 1_600_000
 LOO_BLOCK = 1_000_000
 LOO_Z_ENTRIES = 4
 _loo_z: dict = {}
+_loo_z_lock = threading.Lock()
 
 
 def _loo_normals(seed: int, draws: int, width: int) -> np.ndarray:
@@ -1345,9 +1347,10 @@ def _loo_normals(seed: int, draws: int, width: int) -> np.ndarray:
         z = np.random.default_rng(seed).standard_normal((draws, width))
         if z.nbytes <= LOO_Z_BYTES:
             z.flags.writeable = False
-            while len(_loo_z) >= LOO_Z_ENTRIES:
-                _loo_z.pop(next(iter(_loo_z)))
-            _loo_z[key] = z
+            with _loo_z_lock:                   # calibrations in several threads
+                while len(_loo_z) >= LOO_Z_ENTRIES:
+                    _loo_z.pop(next(iter(_loo_z)))
+                _loo_z[key] = z
     return z
 
 
