@@ -93,11 +93,16 @@ def test_both_files_in_millimetres_read_as_metres_are_implausible():
 
 @pytest.mark.parametrize("setup", ["eye_in_hand", "eye_to_hand"])
 @pytest.mark.parametrize("pairing", ["all", "strided"])
-def test_closed_form_scale_jackknife_equals_the_explicit_leave_one_out_refits(setup, pairing):
+@pytest.mark.parametrize("scattered", [False, True])
+def test_closed_form_scale_jackknife_equals_the_explicit_leave_one_out_refits(setup, pairing, scattered, monkeypatch):
     """calibration._closed_form_scale (every leave-one-out fit from one set of normal equations)
     gives the scale of the least squares on the motions and the jackknife std of N explicit
-    refits, each on the motions that do not involve the left-out station."""
+    refits, each on the motions that do not involve the left-out station; with the incidence
+    product (few stations) and with the scattered sums (many)."""
     from handeye import calibration, motions, refinement
+
+    if scattered:
+        monkeypatch.setattr(calibration, "_INCIDENCE_MAX", 0)
 
     rng = seeded(61)
     for _ in range(3):

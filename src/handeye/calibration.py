@@ -466,6 +466,11 @@ GIVEN_NOISE_ALPHA = 1e-6
 SCALE_JACKKNIFE_BELOW = 10
 
 
+#: Up to this many (stations x motions) entries the closed-form scale's leave-one-out sums are one
+#: product with the dense incidence matrix; beyond, scattered sums (O(motions) memory).
+_INCIDENCE_MAX = 200_000
+
+
 def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
     """Scale of Shiu & Ahmad's translation equations (:func:`handeye.refinement.solve_translation_and_scale`)
     with a jackknife standard deviation over the stations (the all-pairs motions are correlated,
@@ -483,11 +488,19 @@ def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
     s = float(np.linalg.lstsq(Nt, bt, rcond=None)[0][3])
     if not s > 0:                # refused by the least squares on the motions, with its reason
         _, s = _refine.solve_translation_and_scale(A, B, R_X)
-    E = np.zeros((n, len(pairs)))
-    E[pairs[:, 0], np.arange(len(pairs))] = 1.0
-    E[pairs[:, 1], np.arange(len(pairs))] = 1.0
-    Ns, bs = (E @ Nm).reshape(n, 4, 4), E @ bm
-    ok = len(pairs) - E.sum(1) >= 2
+    if n * len(pairs) <= _INCIDENCE_MAX:
+        # few stations: one product with the (stations x motions) incidence matrix
+        E = np.zeros((n, len(pairs)))
+        E[pairs[:, 0], np.arange(len(pairs))] = 1.0
+        E[pairs[:, 1], np.arange(len(pairs))] = 1.0
+        Ns, bs = (E @ Nm).reshape(n, 4, 4), E @ bm
+    else:
+        Ns, bs = np.zeros((n, 16)), np.zeros((n, 4))
+        for col in (0, 1):
+            np.add.at(Ns, pairs[:, col], Nm)
+            np.add.at(bs, pairs[:, col], bm)
+        Ns = Ns.reshape(n, 4, 4)
+    ok = len(pairs) - np.bincount(pairs.ravel(), minlength=n) >= 2
     try:
         sol = np.linalg.solve((Nt - Ns)[ok], (bt - bs)[ok][:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
