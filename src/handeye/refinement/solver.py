@@ -200,7 +200,9 @@ def refine(
     theta0 : (kind, theta), optional
         Variance components to start from (a previous fit's ``Refinement.kind`` and ``theta`` on
         the same stations), used when the estimated model is that ``kind``: the iteration then
-        starts next to its fixed point (the scale check refits with the scale free).
+        starts next to its fixed point (the scale check refits with the scale free), and its
+        first update of the components is the Newton step (scoring only where that step does not
+        raise the restricted likelihood), as near the optimum.
 
     Raises
     ------
@@ -266,6 +268,7 @@ def refine(
     Jm, Jall, r = _model(P, C, X, Z, s, setup, estimate_scale)
     J = Jm if basis is None else Jm @ basis
     theta = None
+    started_near = False
     if not given:
         # isotropic start: rotation and translation residual variances split between the poses
         vr = max(np.mean(r[:, :3] ** 2), VARIANCE_FLOOR)
@@ -282,7 +285,9 @@ def refine(
             # clipped scoring steps would climb (or not) far more slowly than they converge
             t0 = np.asarray(theta0[1], dtype=float)
             theta = np.where(t0 > 4 * floors, t0, theta)
+            started_near = True
     X_init, Z_init, s_init = X.copy(), Z.copy(), s
+    unit = None if given else np.array([idx[0] < 3 for _, idx in _COMPONENTS[kind]])   # rad^2 (else m^2)
     if noise_updates is None and loss != "linear":
         # with a robust loss the weights and the variance components feed each other and drift
         # together very slowly; freeze the components after ROBUST_NOISE_UPDATES updates
@@ -290,7 +295,7 @@ def refine(
     w = np.ones(n)
     converged = False
     it = 0
-    dtheta = np.inf
+    dtheta = 0.0 if started_near else np.inf
     for it in range(1, max_iterations + 1):
         if not given and (noise_updates is None or it <= noise_updates):
             # one REML (Fisher-scoring) step of the variance components at the current
@@ -333,7 +338,6 @@ def refine(
                     new = np.sqrt(new * theta)
             del ev0, newton, fisher, f0     # (N, 6, 6) arrays
             # change relative to the largest component of the same unit (rad^2 or m^2)
-            unit = np.array([idx[0] < 3 for _, idx in _COMPONENTS[kind]])
             ref = np.where(unit, new[unit].max(), new[~unit].max() if (~unit).any() else 1.0)
             dtheta = float(np.max(np.abs(new - theta) / ref))
             theta = new
@@ -386,7 +390,7 @@ def refine(
     if given:
         desc = {"model": "given", "level": "given", "pose_noise": noise.to_dict()}
     else:
-        F, A, _ = _reml_terms_columns(E, Jall, J, Pinv, w, H=H)
+        F, A, _ = _reml_terms_columns(E, Jall, J, Pinv, w, Hinv=cov)
         active = theta > 4 * floors
         blocks = [slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)] + ([slice(12, 13)] if estimate_scale else [])
         if basis is None:
