@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import seeded
 
-from handeye import reduced, se3, simulate
+from handeye import Noise, reduced, se3, simulate
 from handeye.errors import OptionError
 from handeye.motions import robot_poses
 from handeye.refinement import _kernels, model, solver
@@ -227,11 +227,14 @@ def test_factor_kernel_refuses_what_numpy_refuses(monkeypatch, rng):
 
 # --- whole refinements -------------------------------------------------------------------------------
 
-CASES = [dict(), dict(estimate_scale=True), dict(fixed=True), dict(noise="diagonal"), dict(loss="huber")]
+CASES = [dict(), dict(estimate_scale=True), dict(fixed=True), dict(noise="diagonal"), dict(loss="huber"),
+         dict(noise=Noise(robot_rot=2e-4, robot_trans=2e-4, sensor_rot=np.radians(0.1), sensor_trans=1e-3),
+              estimate_scale=True)]
+NAMES = ["default", "scale", "dof4", "diagonal", "huber", "given-noise"]
 RUNS = [(setup, i) for setup in SETUPS for i in range(len(CASES)) if setup == "eye_in_hand" or not CASES[i].get("fixed")]
 
 
-@pytest.mark.parametrize("setup, i", RUNS, ids=[f"{s}-{['default', 'scale', 'dof4', 'diagonal', 'huber'][i]}" for s, i in RUNS])
+@pytest.mark.parametrize("setup, i", RUNS, ids=[f"{s}-{NAMES[i]}" for s, i in RUNS])
 def test_refinement_is_the_same_on_both_paths(setup, i, monkeypatch):
     """Whole refinements (Gauss-Newton, REML, Kenward-Roger, Satterthwaite) on both paths: the same
     iterations and results to rounding, for both setups, the scale, the 4-dof model (``fixed``),
@@ -253,12 +256,13 @@ def test_refinement_is_the_same_on_both_paths(setup, i, monkeypatch):
     # ridge (which moves no residual covariance: compared through residual_cov)
     robust = bool(case.get("loss"))
     tol = 1e-8 if robust else 1e-10
-    names = ("X", "Z", "covariance_full", "mahalanobis", "weights", "residual_cov") + (() if robust else ("theta",))
+    names = ("X", "Z", "covariance_full", "mahalanobis", "weights", "residual_cov") + (() if robust or a.theta is None
+                                                                                         else ("theta",))
     for name in names:
         np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=tol,
                                    atol=tol * np.abs(getattr(a, name)).max(), err_msg=name)
     assert abs(a.scale - b.scale) < 1e-12 and abs(a.cost - b.cost) <= tol * a.cost
-    for key in ("dof_effective",) + (() if robust else ("sigmas_std",)):
+    for key in () if a.kind is None else ("dof_effective",) + (() if robust else ("sigmas_std",)):
         va = np.array([v if v is not None else np.nan for v in a.noise[key].values()], float)
         vb = np.array([v if v is not None else np.nan for v in b.noise[key].values()], float)
         np.testing.assert_allclose(vb, va, rtol=10 * tol, err_msg=key)
