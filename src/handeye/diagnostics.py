@@ -38,6 +38,7 @@ Judged against the noise (set by :func:`handeye.calibrate` after the fit):
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -147,8 +148,7 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
         robot and sensor translations whose sizes differ by more than :data:`UNIT_RATIO`.
     """
     m = as_motions(A, B)
-    A, B = m.A, m.B
-    M = A.shape[-3]
+    M = m.n_motions
     if M < 1:
         raise DegenerateMotionError("no motions given", "too_few_motions")
     qa, ta, tb = m.qa, m.angle_a, m.angle_b
@@ -160,6 +160,10 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
             "gripper about at least two different axes", "no_rotation")
     lam, vec = np.linalg.eigh(np.einsum("mi,mj->ij", qa[:, :3], qa[:, :3]))
     axis = vec[:, -1] * np.sign(vec[np.argmax(np.abs(vec[:, -1])), -1])
+    # components at rounding level are zero (motions exactly about a frame axis): the motion
+    # quaternions are products of station quaternions, whose rounding leaves ~1e-17 where the axis
+    # has none, and "perpendicular to the axis" should not depend on it
+    axis = np.where(np.abs(axis) < 1e-12, 0.0, axis)
     spread = 2.0 * np.arctan(np.sqrt(max(lam[1], 0.0) / lam[2]))
     if M < 2 or rotating.sum() < 2 or (spread < PARALLEL_EPS and not single_axis):
         what = (f"only {M} motion" if M < 2 else
@@ -174,22 +178,37 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
             "calibrate with dof=4 and X's z given (docs/reduced.md).", "parallel_axes" if M >= 2 and rotating.sum() >= 2 else "too_few_motions",
             unobservable_axis=axis)
     mismatch = np.abs(ta - tb)
-    top = np.argsort(-ta)[:MAX_AXIS_PAIRS_MOTIONS]
+    order = np.argsort(-ta)
+    by_angle = ta[order]                                   # descending: max, median, min from one sort
+    t_max, t_min = float(by_angle[0]), float(by_angle[-1])
+    h = M // 2
+    t_median = float(by_angle[h]) if M % 2 else float((by_angle[h] + by_angle[h - 1]) / 2.0)
+    top = order[:MAX_AXIS_PAIRS_MOTIONS]
     # axes of small rotations are noise-dominated: only clearly rotating motions count
-    top = top[ta[top] >= min(np.radians(SMALL_ROTATION_DEG), 0.25 * ta.max())]
+    top = top[ta[top] >= min(math.radians(SMALL_ROTATION_DEG), 0.25 * t_max)]
     k = m.axis_a[top]
-    max_axis_angle = np.degrees(np.arccos(np.clip(np.abs(k @ k.T).min(), 0.0, 1.0)))
-    # sum (R_A - I)^T (R_A - I) = 2 M I - S - S^T with S = sum R_A (rotations are orthogonal)
-    S = A[..., :3, :3].sum(axis=0)
-    obs = np.sqrt(max(np.linalg.eigvalsh(2.0 * np.eye(3) - (S + S.T) / M)[0], 0.0))
+    max_axis_angle = math.degrees(math.acos(min(max(float(np.abs(k @ k.T).min()), 0.0), 1.0)))
+    if m.all_pairs:
+        # all pairs of stations: the motion sums from station sums (docs/allpairs.md), no motion formed
+        from . import allpairs
+
+        scatter = allpairs.rotation_scatter(m.robot) / M
+        sa, sb = allpairs.motion_translation_sums(m.robot, m.sensor)
+        la, lb = float(np.sqrt(sa / M)), float(np.sqrt(sb / M))
+    else:
+        # sum (R_A - I)^T (R_A - I) = 2 M I - S - S^T with S = sum R_A (rotations are orthogonal)
+        S = m.A[..., :3, :3].sum(axis=0)
+        scatter = 2.0 * np.eye(3) - (S + S.T) / M
+        la, lb = (float(np.sqrt(np.mean(np.einsum("mi,mi->m", T[:, :3, 3], T[:, :3, 3])))) for T in (m.A, m.B))
+    obs = math.sqrt(max(float(np.linalg.eigvalsh(scatter)[0]), 0.0))
     diag = MotionDiagnostics(
         n_motions=int(M), n_rotating=int(rotating.sum()),
-        angle_min_deg=float(np.degrees(ta.min())), angle_median_deg=float(np.degrees(median(ta))),
-        angle_max_deg=float(np.degrees(ta.max())), axis_spread_deg=float(np.degrees(spread)),
+        angle_min_deg=math.degrees(t_min), angle_median_deg=math.degrees(t_median),
+        angle_max_deg=math.degrees(t_max), axis_spread_deg=math.degrees(float(spread)),
         max_axis_angle_deg=float(max_axis_angle),
         dominant_axis=axis.tolist(),
-        angle_mismatch_median_deg=float(np.degrees(median(mismatch))),
-        angle_mismatch_max_deg=float(np.degrees(mismatch.max())),
+        angle_mismatch_median_deg=math.degrees(median(mismatch)),
+        angle_mismatch_max_deg=math.degrees(float(mismatch.max())),
         translation_observability=float(obs),
     )
     if diag.axis_spread_deg < NEAR_PARALLEL_DEG and not single_axis:
@@ -207,7 +226,6 @@ def check_motions(A, B=None, *, emit: bool = True, units: bool = True, single_ax
             f"{diag.angle_mismatch_median_deg:.3g} deg, max {diag.angle_mismatch_max_deg:.3g} deg); "
             "no X can fit well: check that poses are paired station by station, that the setup is "
             "right, and that neither pose stack is inverted")
-    la, lb = (float(np.sqrt(np.mean(np.einsum("mi,mi->m", T[:, :3, 3], T[:, :3, 3])))) for T in (A, B))
     if units and min(la, lb) > 0 and max(la, lb) / min(la, lb) > UNIT_RATIO:
         big, ratio = ("robot", la / lb) if la > lb else ("sensor", lb / la)
         diag.warnings.append(
@@ -228,17 +246,16 @@ def sigma_min_G(motions: Motions, R_X: np.ndarray, *args) -> float:
     """
     if not isinstance(motions, Motions):
         motions, R_X = as_motions(motions, R_X), args[0]
-    qa, qb = motions.qa, motions.qb
-    na, nb = np.linalg.norm(qa[..., :3], axis=-1), np.linalg.norm(qb[..., :3], axis=-1)
-    keep = (na > 1e-9) & (nb > 1e-9)
-    if keep.sum() == 0:
+    qa, qb = motions.qa[..., :3], motions.qb[..., :3]
+    keep = (np.einsum("mi,mi->m", qa, qa) > 1e-18) & (np.einsum("mi,mi->m", qb, qb) > 1e-18)   # |v| > 1e-9
+    if not keep.any():
         return 0.0
-    kA = motions.axis_a[keep]
-    kB = motions.axis_b[keep]
+    kA, kB = (motions.axis_a, motions.axis_b) if keep.all() else (motions.axis_a[keep], motions.axis_b[keep])
     kB = kB * np.sign(np.einsum("mi,mi->m", kA, kB @ R_X.T) + 1e-300)[:, None]
-    G = se3.skew(kA + kB)
-    lam = np.linalg.eigvalsh(np.einsum("mki,mkj->ij", G, G))
-    return float(np.sqrt(max(lam[0], 0.0) / keep.sum()))
+    # G^T G = sum_m Omega(v_m)^T Omega(v_m) = sum_m (|v_m|^2 I - v_m v_m^T), v = kA + kB
+    v = kA + kB
+    lam = np.linalg.eigvalsh(np.einsum("mi,mi->", v, v) * np.eye(3) - v.T @ v)
+    return float(np.sqrt(max(lam[0], 0.0) / len(v)))
 
 
 def _off_axis(R: np.ndarray, side: str, q: np.ndarray | None = None) -> tuple[float, np.ndarray]:
@@ -259,15 +276,23 @@ def _off_axis(R: np.ndarray, side: str, q: np.ndarray | None = None) -> tuple[fl
     or ``q_i m^*`` (left) are ``L q_i`` for a fixed 3 x 4 ``L``, so their scatter is ``L M L^T``.
     """
     q = se3.quat_from_matrix(R) if q is None else np.asarray(q, dtype=float)
-    M = q.T @ q
-    m = np.linalg.eigh(M)[1][:, -1]
-    mv, mw = m[:3], m[3]
+    Q, axis = _off_axes(q[None], (side,))
+    return float(Q[0]), axis[0]
+
+
+def _off_axes(q: np.ndarray, sides) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_off_axis` of several station sets at once: ``q`` ``(S, N, 4)``, one side per set."""
+    M = np.swapaxes(q, -1, -2) @ q
+    m = np.linalg.eigh(M)[1][..., -1]                                          # (S, 4)
+    mv, mw = m[:, :3], m[:, 3]
     # vec(m^* q) = (mw I - [mv]x) qv - qw mv;  vec(q m^*) = (mw I + [mv]x) qv - qw mv
-    L = np.empty((3, 4))
-    L[:, :3] = mw * np.eye(3) + (-1.0 if side == "right" else 1.0) * se3.skew(mv)
-    L[:, 3] = -mv
-    lam, vec = np.linalg.eigh(L @ M @ L.T)
-    return 4.0 * float(max(lam[0], 0.0) + max(lam[1], 0.0)), vec[:, -1]
+    sign = np.array([-1.0 if side == "right" else 1.0 for side in sides])
+    L = np.empty((len(sides), 3, 4))
+    L[:, :, :3] = mw[:, None, None] * np.eye(3) + sign[:, None, None] * se3.skew(mv)
+    L[:, :, 3] = -mv
+    lam, vec = np.linalg.eigh(L @ M @ np.swapaxes(L, -1, -2))
+    lam = np.maximum(lam, 0.0)
+    return 4.0 * (lam[:, 0] + lam[:, 1]), vec[:, :, -1]
 
 
 def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.ndarray, *,
@@ -290,8 +315,9 @@ def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.
         Robot-frame rotations ``P_i`` (motions ``A = P_i^-1 P_j``).
     sensor_R : (N, 3, 3)
         Sensor rotations ``cam_T_target`` (motions ``B = C_i C_j^-1``).
-    rot_residuals : (N, 3)
-        Rotation residual vectors (rad) of the fitted X, Z.
+    rot_residuals : (N, 3) or (N,)
+        Rotation residual vectors (rad) of the fitted X, Z, or their norms (only the sum of their
+        squares is read).
     quats : (q_robot, q_sensor), optional
         The station quaternions ``(N, 4)`` of ``robot_R`` and ``sensor_R`` when already computed
         (:attr:`handeye.motions.Motions.q_robot`, ``q_sensor``).
@@ -311,11 +337,12 @@ def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.
     n = len(robot_R)
     df, dres = 2 * n - 4, 3 * n - 6
     q_robot, q_sensor = (None, None) if quats is None else quats
-    qa, axis = _off_axis(robot_R, "right", q_robot)
-    qb, _ = _off_axis(sensor_R, "left", q_sensor)
+    q_robot = se3.quat_from_matrix(robot_R) if q_robot is None else q_robot
+    q_sensor = se3.quat_from_matrix(sensor_R) if q_sensor is None else q_sensor
+    (qa, qb), (axis, _) = _off_axes(np.stack([q_robot, q_sensor]), ("right", "left"))
     s2 = float(np.sum(rot_residuals**2)) / dres
     axis = axis * np.sign(axis[np.argmax(np.abs(axis))])
-    q = min(qa, qb)
+    q = float(min(qa, qb))
     if df <= 0 or dres <= 0:
         return {"determined": True, "statistic": None, "threshold": None, "p_value": None, "dof": [df, dres],
                 "axis": axis.tolist()}
@@ -464,6 +491,15 @@ def _nearest_rotation3(M: np.ndarray) -> np.ndarray:
     return R
 
 
+def _pinv_psd(A: np.ndarray) -> np.ndarray:
+    """Pseudo-inverse of a small symmetric positive semi-definite matrix from its eigendecomposition
+    (the singular values are the eigenvalues): ``np.linalg.pinv``'s cutoff (``1e-15`` times the
+    largest), with one ``eigh`` instead of an SVD and its checks."""
+    w, V = np.linalg.eigh(A)
+    big = np.abs(w) > 1e-15 * np.abs(w).max()
+    return (V * np.where(big, 1.0 / np.where(big, w, 1.0), 0.0)) @ V.T
+
+
 def _leave_one_out(J: np.ndarray | None, r: np.ndarray, P: np.ndarray | None = None) -> np.ndarray:
     """Norms of the leave-one-out residuals ``(I - H_ii)^+ r_i`` of a linear least squares with
     per-station Jacobian blocks ``J`` ``(N, 3, p)`` and residuals ``r`` ``(N, 3)``, for every station
@@ -479,7 +515,7 @@ def _leave_one_out(J: np.ndarray | None, r: np.ndarray, P: np.ndarray | None = N
     if J is None or len(r) > LOO_MAX_STATIONS:
         return np.sqrt(np.einsum("ni,ni->n", r, r))
     if P is None:
-        P = np.linalg.pinv(np.einsum("nki,nkj->ij", J, J))
+        P = _pinv_psd(np.einsum("nki,nkj->ij", J, J))
     H = J @ P @ np.swapaxes(J, -1, -2)                                   # (N, 3, 3)
     I_H = np.eye(3) - H
     # |det| >= 1e-6 bounds the condition number (eigenvalues of I - H_ii lie in [0, 1]), so the
@@ -514,18 +550,21 @@ def _fit_absolute(Gs: np.ndarray, C: np.ndarray, X: np.ndarray, iterations: int 
         RX = _nearest_rotation3((K.T @ RZ.ravel()).reshape(3, 3))
     RZ = _nearest_rotation3((K @ RX.ravel()).reshape(3, 3))
     RGX = RG @ RX
-    omega = se3.log_so3(RZ.T @ RGX @ RC)
+    omega = se3.rotvec_from_quat(se3.quat_from_matrix(RZ.T @ RGX @ RC))
     # Jacobians (N, 3, 6): rotation [R_C^T, -I], translation [R_G, -I]; their normal matrices
     # from station sums: [[N I, -S^T], [-S, N I]] with S = sum R_C^T (rotation), sum R_G (translation)
     eye = np.broadcast_to(np.eye(3), RG.shape)
     Jt = np.concatenate([RG, -eye], axis=2)
     c = np.einsum("nij,nj->ni", RGX, C[:, :3, 3]) + Gs[:, :3, 3]
-    theta = -np.linalg.lstsq(np.einsum("nki,nkj->ij", Jt, Jt), np.einsum("nki,nk->i", Jt, c), rcond=None)[0]
+    # the minimum-norm least squares (t_X, t_Z): t_X along a common rotation axis is undetermined
+    # when every station turns about it (a 4-axis robot's data)
+    Pt = _pinv_psd(np.einsum("nki,nkj->ij", Jt, Jt))
+    theta = -Pt @ np.einsum("nki,nk->i", Jt, c)
     e = Jt @ theta + c
     small = n <= LOO_MAX_STATIONS
     rot = np.degrees(_leave_one_out(np.concatenate([np.swapaxes(RC, -1, -2), -eye], axis=2) if small else None,
                                     omega))
-    trans = 1e3 * _leave_one_out(Jt, e)
+    trans = 1e3 * _leave_one_out(Jt, e, Pt)
     return se3.make(RX, theta[:3]), se3.make(RZ, theta[3:]), rot, trans
 
 

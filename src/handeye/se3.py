@@ -53,6 +53,24 @@ def _ortho_defect(R: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Up to this many poses :func:`check_poses` first tries one whole-stack test (fewer array operations;
+#: beyond it the per-pose test below is faster).
+_FAST_CHECK_MAX = 4096
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _rigid_within(flat: np.ndarray, tol: float, limit: float, limit_t: float) -> bool:
+    """Whether every pose of ``flat`` ``(N, 4, 4)`` passes :func:`check_poses`' tests: finite, translation
+    within ``limit_t``, last row within ``tol``, ``max |R^T R - I|`` and ``|det R - 1|`` within ``limit``."""
+    if not np.isfinite(flat).all() or np.abs(flat[:, :3, 3]).max() > limit_t:
+        return False
+    R = flat[:, :3, :3]
+    D = np.einsum("nki,nkj->nij", R, R)
+    D -= np.eye(3)
+    return bool(np.abs(flat[:, 3, :] - _LAST_ROW).max() <= tol and np.abs(D).max() <= limit
+                and np.abs(_det3(R) - 1.0).max() <= limit)
+
+
 def check_poses(
     T, name: str = "poses", *, tol: float = ORTHO_TOL, orthonormalize: bool = False,
     max_translation: float | None = None,
@@ -92,12 +110,19 @@ def check_poses(
     flat = T.reshape(-1, 4, 4)
     if flat.shape[0] == 0:
         raise PoseError(name, None, "the stack is empty")
+    limit_t = MAX_TRANSLATION if max_translation is None else max_translation
+    limit = REPAIR_TOL if orthonormalize else tol
+    if flat.shape[0] <= _FAST_CHECK_MAX and _rigid_within(flat, tol, limit, limit_t):
+        # the common case of a few poses, all fine: a handful of whole-stack reductions
+        if orthonormalize:
+            U, _, Vt = np.linalg.svd(flat[:, :3, :3])
+            flat[:, :3, :3] = U @ Vt
+        return flat.reshape(T.shape)
     finite = np.isfinite(flat).all(axis=(1, 2))
     if not finite.all():
         i = int(np.argmin(finite))
         r, c = (int(v) for v in np.argwhere(~np.isfinite(flat[i]))[0])
         raise PoseError(name, _index(i, batch), f"contains NaN or infinity (entry [{r}, {c}] = {flat[i, r, c]})")
-    limit_t = MAX_TRANSLATION if max_translation is None else max_translation
     tmax = np.abs(flat[:, :3, 3]).max(axis=1)
     if (tmax > limit_t).any():
         i = int(np.argmax(tmax > limit_t))
@@ -109,7 +134,6 @@ def check_poses(
     ortho = _ortho_defect(R)
     last = np.abs(flat[:, 3, :3]).max(axis=1)
     np.maximum(last, np.abs(flat[:, 3, 3] - 1.0), out=last)
-    limit = REPAIR_TOL if orthonormalize else tol
     # one combined test on the fast path; the code below only runs to name the defect
     ok = (last <= tol) & (np.maximum(ortho, np.abs(det - 1.0)) <= limit)
     if ok.all():
@@ -227,6 +251,11 @@ _TO_FIRST = [3, 0, 1, 2]
 #: For each row k of ``K = 4 q q^T``, the positions of K[k, 0..3] among its 10 distinct entries
 #: (diagonal x, y, z, w first, then xy, xz, yz, xw, yw, zw).
 _K_ROWS = np.array([[0, 4, 5, 7], [4, 1, 6, 8], [5, 6, 2, 9], [7, 8, 9, 3]])
+#: The diagonal entries ``1 + s0 R00 + s1 R11 + s2 R22`` (signs per entry, summed in that order) and
+#: the off-diagonal ones ``R[p] + s R[q]`` (row-major positions p, q) of ``K``.
+_DIAG_SIGNS = np.array([[1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0], [1.0, 1.0, 1.0]]).T[:, :, None]
+_OFF_P, _OFF_Q = np.array([1, 2, 5, 7, 2, 3]), np.array([3, 6, 7, 5, 6, 1])
+_OFF_SIGNS = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])[:, None]
 
 
 def quat_from_matrix(R, *, scalar_first: bool = False) -> np.ndarray:
@@ -239,17 +268,64 @@ def quat_from_matrix(R, *, scalar_first: bool = False) -> np.ndarray:
     every Monte Carlo trial on a hot path.  The entries of ``K = 4 q q^T`` are linear in R
     (``4 x^2 = 1 + R00 - R11 - R22``, ``4 x w = R21 - R12``, ...); the row of K with the largest
     diagonal entry is the best conditioned multiple of q (Shepperd 1978), so this is accurate at
-    every angle, 180 degrees included.  Elementwise arithmetic only: a matrix product here would
-    go through BLAS, whose threads slow it down tenfold on a loaded machine.
+    every angle, 180 degrees included.  Elementwise arithmetic only (a matrix product here would
+    go through BLAS, whose threads slow it down tenfold on a loaded machine), the four diagonal and
+    the six off-diagonal entries each in one stacked operation, then one gather of the chosen rows:
+    a fixed dozen array operations whatever the batch size, each entry summed in the order of the
+    formulas above (the numba kernels of the refinement repeat them bit for bit).
     """
     R = np.asarray(R, dtype=float)
     batch = R.shape[:-2]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R.reshape(-1, 9).T
-    K = np.stack([1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22, 1 + r00 + r11 + r22,
-                  r01 + r10, r02 + r20, r12 + r21, r21 - r12, r02 - r20, r10 - r01])
-    q = np.take_along_axis(K, _K_ROWS[np.argmax(K[:4], axis=0)].T, axis=0)          # (4, N)
+    r = R.reshape(-1, 9).T                                                   # (9, n)
+    n = r.shape[1]
+    K = np.empty((10, n))
+    d = K[:4]
+    np.multiply(_DIAG_SIGNS[0], r[0], out=d)
+    d += 1.0
+    d += _DIAG_SIGNS[1] * r[4]
+    d += _DIAG_SIGNS[2] * r[8]
+    np.multiply(_OFF_SIGNS, r[_OFF_Q], out=K[4:])
+    K[4:] += r[_OFF_P]
+    q = K.ravel()[_K_ROWS[np.argmax(d, axis=0)].T * n + np.arange(n)]        # (4, n): row k of K
     q *= np.where(q[3] < 0, -1.0, 1.0) / np.sqrt(np.einsum("ij,ij->j", q, q))
     return (q[_TO_FIRST] if scalar_first else q).T.reshape(batch + (4,))
+
+
+def quat_multiply(p, q) -> np.ndarray:
+    """Hamilton product ``p q`` of scalar-last quaternions ``(..., 4)`` (broadcast): the quaternion
+    of ``R(p) @ R(q)`` (Sola 2017, "Quaternion kinematics for the error-state Kalman filter",
+    eq. (13)).  Products of unit quaternions are unit to rounding; not normalized here."""
+    pv, pw, qv, qw = p[..., :3], p[..., 3:], q[..., :3], q[..., 3:]
+    out = np.empty(np.broadcast_shapes(p.shape, q.shape))
+    out[..., :3] = pw * qv + qw * pv + cross(pv, qv)
+    out[..., 3:] = pw * qw - np.sum(pv * qv, -1, keepdims=True)
+    return out
+
+
+def quat_conjugate(q) -> np.ndarray:
+    """Conjugate ``q^*`` of scalar-last quaternions ``(..., 4)``: the inverse rotation."""
+    return np.asarray(q, dtype=float) * _CONJ
+
+
+_CONJ = np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+def quat_angle(q) -> np.ndarray:
+    """Rotation angle in ``[0, pi]`` of quaternions ``(..., 4)`` (scalar last, any sign, any norm):
+    ``2 atan2(|v|, |w|)``, accurate near 0 and pi."""
+    q = np.asarray(q, dtype=float)
+    return 2.0 * np.arctan2(np.sqrt(np.einsum("...i,...i->...", q[..., :3], q[..., :3])), np.abs(q[..., 3]))
+
+
+def rotvec_from_quat(q) -> np.ndarray:
+    """Rotation vectors ``(..., 3)`` of norm at most pi of quaternions ``(..., 4)`` (scalar last, any
+    sign and norm): ``angle * v / |v|`` with the sign for which ``w >= 0`` (``Log`` from the quaternion,
+    the same vector as :func:`log_so3` of its matrix, to rounding)."""
+    q = np.asarray(q, dtype=float)
+    v = q[..., :3] * np.where(q[..., 3:] < 0, -1.0, 1.0)
+    n = np.sqrt(np.einsum("...i,...i->...", v, v))
+    angle = 2.0 * np.arctan2(n, np.abs(q[..., 3]))
+    return v * (angle / np.where(n > 0, n, 1.0))[..., None]
 
 
 def matrix_from_quat(q, *, scalar_first: bool = False) -> np.ndarray:
@@ -259,6 +335,15 @@ def matrix_from_quat(q, *, scalar_first: bool = False) -> np.ndarray:
     hand-written one at every batch size on scipy 1.17 (``benchmarks/bench_rotation.py``).
     """
     q = np.asarray(q, dtype=float)
+    if q.shape == (4,) and np.isfinite(q).all() and q.any():
+        # one quaternion (a solver's X): the textbook formula on floats, without scipy's per-call
+        # overhead (tested against scipy)
+        w, x, y, z = q.tolist() if scalar_first else (q[3], q[0], q[1], q[2])
+        w, x, y, z = float(w), float(x), float(y), float(z)
+        n = 1.0 / (w * w + x * x + y * y + z * z)
+        return np.array([[1.0 - 2.0 * n * (y * y + z * z), 2.0 * n * (x * y - z * w), 2.0 * n * (x * z + y * w)],
+                         [2.0 * n * (x * y + z * w), 1.0 - 2.0 * n * (x * x + z * z), 2.0 * n * (y * z - x * w)],
+                         [2.0 * n * (x * z - y * w), 2.0 * n * (y * z + x * w), 1.0 - 2.0 * n * (x * x + y * y)]])
     R = Rotation.from_quat(q.reshape(-1, 4), scalar_first=scalar_first).as_matrix()
     return R.reshape(q.shape[:-1] + (3, 3))
 

@@ -78,6 +78,7 @@ Touch test (:func:`touch`)
 from __future__ import annotations
 
 import dataclasses
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -1322,6 +1323,7 @@ def deferred_cross_validation(base_T_gripper, cam_T_target, rf, **kwargs):
     fit = types.SimpleNamespace(X=np.array(rf.X, float), Z=np.array(rf.Z, float), scale=rf.scale,
                                 scale_std=rf.scale_std, kind=rf.kind,
                                 theta=None if rf.theta is None else np.array(rf.theta, float))
+    # (a given noise is kept as it is: refinement.Noise is frozen, its arrays read-only)
     kw = {k: (np.array(v) if isinstance(v, np.ndarray) else v) for k, v in kwargs.items()}
     return Deferred(cross_validation_of_fit, np.array(base_T_gripper, float), np.array(cam_T_target, float), fit, **kw)
 
@@ -1334,6 +1336,7 @@ LOO_Z_BYTES = 1_600_000
 LOO_BLOCK = 1_000_000
 LOO_Z_ENTRIES = 4
 _loo_z: dict = {}
+_loo_z_lock = threading.Lock()
 
 
 def _loo_normals(seed: int, draws: int, width: int) -> np.ndarray:
@@ -1344,9 +1347,10 @@ def _loo_normals(seed: int, draws: int, width: int) -> np.ndarray:
         z = np.random.default_rng(seed).standard_normal((draws, width))
         if z.nbytes <= LOO_Z_BYTES:
             z.flags.writeable = False
-            while len(_loo_z) >= LOO_Z_ENTRIES:
-                _loo_z.pop(next(iter(_loo_z)))
-            _loo_z[key] = z
+            with _loo_z_lock:                   # calibrations in several threads
+                while len(_loo_z) >= LOO_Z_ENTRIES:
+                    _loo_z.pop(next(iter(_loo_z)))
+                _loo_z[key] = z
     return z
 
 
