@@ -53,3 +53,29 @@ def test_bad_pairing_and_setup_names():
         handeye.calibrate(st.base_T_gripper, st.cam_T_target, setup="eye-on-hand")
     with pytest.raises(handeye.HandEyeError, match="out of range"):
         handeye.calibrate(st.base_T_gripper, st.cam_T_target, pairing="reference", reference=7)
+
+
+def _strided_by_unique(n):
+    """The strided pairing as first written: every (k, k + s mod n), deduplicated by np.unique."""
+    strides = sorted({max(1, n // d) for d in (2, 3, 5, 7)} | {1})[:4]
+    k = np.arange(n)
+    i = np.concatenate([k for _ in strides])
+    j = np.concatenate([(k + s) % n for s in strides])
+    keep = i != j
+    uniq = np.unique(np.minimum(i, j)[keep] * n + np.maximum(i, j)[keep])
+    return np.stack([uniq // n, uniq % n], 1)
+
+
+@pytest.mark.parametrize("n", [*range(2, 130), 140, 210, 211, 420, 1000, 1001, 2310, 4999, 5040, 99_999, 100_000])
+def test_strided_dedupe_equals_unique(n):
+    """The arithmetic dedupe of the strided pairs gives np.unique's pairs, in its order, for every
+    small n (strides colliding, 2 s = n) and awkward large ones (multiples of 2, 3, 5, 7, primes)."""
+    got = motions.station_pairs(n, "strided")
+    np.testing.assert_array_equal(got, _strided_by_unique(n))
+    assert got.dtype.kind == "i"
+
+
+def test_strided_dedupe_relabels_by_order():
+    n = 57
+    order = seeded(5).permutation(n)
+    np.testing.assert_array_equal(motions.station_pairs(n, "strided", order=order), order[_strided_by_unique(n)])

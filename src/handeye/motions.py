@@ -87,15 +87,34 @@ def station_pairs(n: int, pairing: str = "auto", *, reference: int = 0, order=No
     if pairing == "all":
         i, j = np.triu_indices(n, 1)
     else:  # strided: strides spread over the given order, each pair taken once
-        strides = sorted({max(1, n // d) for d in (2, 3, 5, 7)} | {1})[:4]
-        k = np.arange(n)
-        i = np.concatenate([k for _ in strides])
-        j = np.concatenate([(k + s) % n for s in strides])
-        keep = i != j
-        lo, hi = np.minimum(i, j)[keep], np.maximum(i, j)[keep]
-        uniq = np.unique(lo * n + hi)
-        i, j = uniq // n, uniq % n
+        i, j = _strided_pairs(n)
     return np.stack([order[i], order[j]], 1)
+
+
+def _strided_strides(n: int) -> list[int]:
+    """The four (or fewer) strides of the ``"strided"`` pairing of ``n`` stations, all in ``[1, n // 2]``."""
+    return sorted({max(1, n // d) for d in (2, 3, 5, 7)} | {1})[:4]
+
+
+def _strided_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The unordered pairs ``{k, (k + s) mod n}`` over the strides ``s`` of :func:`_strided_strides`,
+    each once, as ``(lo, hi)`` sorted lexicographically (what ``np.unique`` of ``lo * n + hi``
+    gives), formed without a sort.
+
+    With ``1 <= s <= n / 2`` the pair of ``k`` and stride ``s`` is ``(a, a + s)`` with
+    ``a = k`` when ``k + s < n``, else ``(a, a + n - s)`` with ``a = k + s - n < s``.  So the
+    partners of ``a`` are ``a + s`` (``a + s < n``) and ``a + n - s`` (``a < s``); since
+    ``s <= n - s`` they ascend as ``a + s`` for ascending ``s`` then ``a + n - s`` for descending
+    ``s``.  Two strides give the same pair only for ``s = n - s`` (``2 s = n``), where both forms
+    coincide and one is kept.
+    """
+    s = np.asarray(_strided_strides(n))
+    a = np.arange(n)[:, None]
+    s_desc = s[::-1]
+    hi = np.concatenate([a + s, a + n - s_desc], 1)                      # (n, 2 len(s)), rows ascending
+    keep = np.concatenate([a + s < n, (a < s_desc) & (2 * s_desc != n)], 1)
+    lo = np.broadcast_to(a, hi.shape)
+    return lo[keep], hi[keep]
 
 
 @functools.lru_cache(maxsize=AUTO_ALL_MAX)
