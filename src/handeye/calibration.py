@@ -480,10 +480,21 @@ def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
     # the normal equations of solve_translation_and_scale's rows, per motion, and every
     # leave-one-out fit from them at once: the sums over all motions less the sums over the
     # motions of the left-out station (one product with the station-motion incidence matrix)
-    rows = np.concatenate([A[:, :3, :3] - np.eye(3), -(B[:, :3, 3] @ R_X.T)[:, :, None]], -1)   # (M, 3, 4)
-    rowsT = np.swapaxes(rows, -1, -2)
-    Nm = (rowsT @ rows).reshape(-1, 16)
-    bm = (rowsT @ -A[:, :3, 3:])[:, :, 0]
+    # rows [R_A - I | u] (3 x 4), u = -R_X t_B, right-hand side -t_A: their products written out,
+    # (R_A - I)^T (R_A - I) = 2 I - R_A - R_A^T (orthogonal R_A), without forming the rows
+    RA, tA = A[:, :3, :3], A[:, :3, 3]
+    u = B[:, :3, 3] @ -R_X.T
+    Nm = np.empty((len(A), 4, 4))
+    np.negative(RA, out=Nm[:, :3, :3])
+    Nm[:, :3, :3] -= np.swapaxes(RA, -1, -2)
+    Nm[:, [0, 1, 2], [0, 1, 2]] += 2.0
+    Nm[:, :3, 3] = np.einsum("mji,mj->mi", RA, u) - u                 # (R_A - I)^T u
+    Nm[:, 3, :3] = Nm[:, :3, 3]
+    Nm[:, 3, 3] = np.einsum("mi,mi->m", u, u)
+    Nm = Nm.reshape(-1, 16)
+    bm = np.empty((len(A), 4))
+    bm[:, :3] = tA - np.einsum("mji,mj->mi", RA, tA)                  # -(R_A - I)^T t_A
+    bm[:, 3] = -np.einsum("mi,mi->m", u, tA)
     Nt, bt = Nm.sum(0).reshape(4, 4), bm.sum(0)
     s = float(np.linalg.lstsq(Nt, bt, rcond=None)[0][3])
     if not s > 0:                # refused by the least squares on the motions, with its reason

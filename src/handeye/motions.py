@@ -171,29 +171,13 @@ def _motion_quaternions(m, robot: bool) -> np.ndarray:
         return se3.quat_from_matrix((m.A if robot else m.B)[..., :3, :3])
     i, j = pairs[..., 0], pairs[..., 1]
     q = m.q_robot if robot else m.q_sensor
-    # the product as a matrix per station: p_i^* p_j = L(p_i^*) p_j, c_i c_j^* = L(c_i) c_j^*
-    left = (q @ (_CONJ_LEFT if robot else _LEFT)).reshape(q.shape[:-1] + (4, 4))
+    # p_i^* p_j and c_i c_j^*: one Hamilton product of the gathered (M, 4) quaternions (no (M, 4, 4)
+    # product matrix gathered)
+    left = se3.quat_conjugate(q) if robot else q
     right = q if robot else se3.quat_conjugate(q)
-    out = (left[..., i, :, :] @ right[..., j, :, None])[..., 0]
+    out = se3.quat_multiply(left[..., i, :], right[..., j, :])
     out *= np.where(out[..., 3:] < 0, -1.0, 1.0)
     return out
-
-
-def _product_maps() -> tuple[np.ndarray, np.ndarray]:
-    """``W`` (4, 16) with ``(q @ W).reshape(4, 4) = L`` such that ``L p = q^* p`` (robot motions) and
-    ``L p = q p`` (sensor motions), Hamilton products of scalar-last quaternions."""
-    E = np.eye(4)
-    out = []
-    for conj in (True, False):
-        W = np.zeros((4, 4, 4))          # [m, k, n]: (q p)_k = sum_mn q_m p_n W[m, k, n]
-        for a in range(4):
-            for b in range(4):
-                W[a, :, b] = se3.quat_multiply(se3.quat_conjugate(E[a]) if conj else E[a], E[b])
-        out.append(W.reshape(4, 16))
-    return out[0], out[1]
-
-
-_CONJ_LEFT, _LEFT = _product_maps()
 
 
 _ROTATION_QUANTITIES = {

@@ -29,21 +29,26 @@ def solve_translation(A: np.ndarray, B: np.ndarray, R_X: np.ndarray, weights=Non
     weights : ndarray, shape (..., M), optional
         Per-motion weights of the stacked rows.
     """
-    RA = A[..., :3, :3]
-    C = RA - np.eye(3)
-    Ct = np.swapaxes(C, -1, -2)
-    tB = B[..., :3, 3] @ np.swapaxes(R_X, -1, -2)                  # R_X t_B
-    d = tB - A[..., :3, 3]
+    RA, tA = A[..., :3, :3], A[..., :3, 3]
+    RXt = np.swapaxes(R_X, -1, -2)
+    d = B[..., :3, 3] @ RXt                                          # R_X t_B
+    d -= tA
     # reversed motion: (R_A^T - I) t = R_X t_{B^-1} - t_{A^-1}, t_{B^-1} = -R_B^T t_B, t_{A^-1} = -R_A^T t_A
-    RtB = np.einsum("...mkj,...mk->...mj", B[..., :3, :3], B[..., :3, 3])      # R_B^T t_B
-    dr = np.einsum("...mji,...mj->...mi", RA, A[..., :3, 3]) - RtB @ np.swapaxes(R_X, -1, -2)
-    N = Ct @ C                                                      # = C C^T = 2 I - R_A - R_A^T
-    b = np.einsum("...mij,...mj->...mi", Ct, d) + np.einsum("...mij,...mj->...mi", C, dr)
+    dr = np.einsum("...mji,...mj->...mi", RA, tA)
+    dr -= np.einsum("...mkj,...mk->...mj", B[..., :3, :3], B[..., :3, 3]) @ RXt
     if weights is not None:
         w = np.asarray(weights, float)
-        N = N * w[..., None, None]
-        b = b * w[..., None]
-    return np.linalg.solve(2.0 * N.sum(-3), b.sum(-2)[..., None])[..., 0]
+        d *= w[..., None]
+        dr *= w[..., None]
+        S, wsum = np.einsum("...m,...mij->...ij", w, RA), w.sum(-1)
+    else:
+        S, wsum = RA.sum(-3), RA.shape[-3]
+    # sum_m (R_A - I)^T (R_A - I) = sum_m (2 I - R_A - R_A^T) (orthogonal R_A), and the right-hand
+    # side sum_m (R_A - I)^T d + (R_A - I) dr, each summed in one pass without per-motion products
+    N = 2.0 * np.asarray(wsum, float)[..., None, None] * np.eye(3) - S - np.swapaxes(S, -1, -2)
+    b = (np.einsum("...mji,...mj->...i", RA, d) + np.einsum("...mij,...mj->...i", RA, dr)
+         - d.sum(-2) - dr.sum(-2))
+    return np.linalg.solve(2.0 * N, b[..., None])[..., 0]
 
 
 def translation_residuals(A: np.ndarray, B: np.ndarray, X: np.ndarray) -> np.ndarray:

@@ -134,9 +134,11 @@ def rotation(RA: np.ndarray, RB: np.ndarray, *, form: str = "homogeneous", quats
     if form != "homogeneous":
         raise OptionError(f"form must be 'homogeneous' or 'tan', got {form!r}")
     # Rows of eq. (13) acting on q = (x0, x): [-(b - a) | Omega(a + b)] q = 0.
-    C = np.concatenate([(a - b)[..., None], se3.skew(a + b)], axis=-1)  # (..., M, 3, 4)
-    Cf = C.reshape(C.shape[:-3] + (-1, 4))                                # stacked rows
-    N = np.swapaxes(Cf, -1, -2) @ Cf
+    # Their normal matrix sum_m C_m^T C_m is bilinear in v_m = (a_m, b_m): sum_kl Q_kl K_kl with the
+    # 6 x 6 moment Q = sum_m v_m v_m^T (_row_basis), one BLAS product instead of the (M, 3, 4) rows
+    v = np.concatenate([a, b], axis=-1)                                    # (..., M, 6)
+    Q = np.swapaxes(v, -1, -2) @ v
+    N = (Q.reshape(Q.shape[:-2] + (36,)) @ _K.reshape(36, 16)).reshape(Q.shape[:-2] + (4, 4))
     _, V = np.linalg.eigh(N)
     q = V[..., :, 0]                               # (x0, x), scalar first
     return se3.matrix_from_quat(q, scalar_first=True)
