@@ -210,9 +210,22 @@ def _motion_stacks(m) -> tuple[np.ndarray, np.ndarray]:
     pairs = m.pairs
     i, j = pairs[..., 0], pairs[..., 1]
     P, C = m.robot, m.sensor
-    A = se3.inv(P)[..., i, :, :] @ P[..., j, :, :]
-    B = C[..., i, :, :] @ se3.inv(C)[..., j, :, :]
-    return A, B
+    return _products(se3.inv(P), i, P, j), _products(C, i, se3.inv(C), j)
+
+
+def _products(L: np.ndarray, i: np.ndarray, R: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """``L[i] @ R[j]`` for rigid transforms: the rotation and translation parts of the stations made
+    contiguous once (N of them), then gathered and multiplied as 3 x 3 stacks (no (M, 4, 4) copies of
+    the factors, no fancy indexing of strided views)."""
+    RL = np.ascontiguousarray(L[..., :3, :3])[..., i, :, :]
+    out = np.empty(RL.shape[:-2] + (4, 4))
+    out[..., :3, :3] = RL @ np.ascontiguousarray(R[..., :3, :3])[..., j, :, :]
+    t = (RL @ np.ascontiguousarray(R[..., :3, 3])[..., j, :, None])[..., 0]
+    t += np.ascontiguousarray(L[..., :3, 3])[..., i, :]
+    out[..., :3, 3] = t
+    out[..., 3, :3] = 0.0
+    out[..., 3, 3] = 1.0
+    return out
 
 
 def _stack(which: int):
