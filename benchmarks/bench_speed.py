@@ -12,10 +12,16 @@ OpenCV's own loops are single-threaded.  Rows:
 2. Each classic closed form, ``calibrate(method=m, refine=False)`` and ``solve_axxb`` on the 190
    motions, against its OpenCV namesake.
 3. The default ``calibrate`` (closed form, ML refinement with estimated noise, covariance,
-   scale check, leave-one-out cross-validation) against one ``cv2.calibrateHandEye`` PARK call.
+   scale check) against one ``cv2.calibrateHandEye`` PARK call; the leave-one-out
+   cross-validation is computed when the result's ``cross_validation`` is first read, timed as its
+   own call (``calibrate(G, C).cross_validation``), and the default with the numba kernels forced
+   (``HANDEYE_KERNELS=numba``, compiled before the timing) when numba is installed.
 4. ``handeye.sensitivity``: 10,000 trials x 20 stations, all pairs (no influence, no prediction),
    against an OpenCV loop (TSAI, one call per trial; 1,000 calls timed and scaled).
-5. ``calibrate`` with the defaults on 1,000,000 stations given as arrays (``--large N``; one run).
+5. ``calibrate`` with the defaults on 1,000,000 stations given as arrays (``--large N``; one run
+   in a fresh process, with ``HANDEYE_KERNELS=auto``: the numba kernels when installed), and the
+   same with ``HANDEYE_KERNELS=numpy`` (``--large-numpy N``); the kernels' first-use compile time
+   with an empty cache.
 6. ``handeye --help`` in a fresh process against ``python -c "import numpy"``.
 
 Rows 1-3 are medians over ``--reps`` interleaved repetitions (every call once per repetition, in a
@@ -30,6 +36,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -46,6 +53,7 @@ import cv2  # noqa: E402
 
 import handeye  # noqa: E402
 from handeye import motions, se3, simulate  # noqa: E402
+from handeye.refinement import _kernels as kernels  # noqa: E402
 from _report import machine, table, write_section  # noqa: E402
 
 CV = {"TSAI": cv2.CALIB_HAND_EYE_TSAI, "PARK": cv2.CALIB_HAND_EYE_PARK, "HORAUD": cv2.CALIB_HAND_EYE_HORAUD,
@@ -54,6 +62,19 @@ NAMESAKES = {"tsai_lenz": "TSAI", "park_martin": "PARK", "horaud": "HORAUD", "an
              "daniilidis": "DANIILIDIS"}
 TARGET_RATIO = 10.0
 NUMPY = "python -c 'import numpy'"
+
+
+def with_kernels(mode: str, f, *a, **k):
+    """``f(*a, **k)`` with ``HANDEYE_KERNELS=mode`` (read by the refinement at every call)."""
+    old = os.environ.get(kernels.ENV)
+    os.environ[kernels.ENV] = mode
+    try:
+        return f(*a, **k)
+    finally:
+        if old is None:
+            del os.environ[kernels.ENV]
+        else:
+            os.environ[kernels.ENV] = old
 
 
 def cv_call(G, C, flag):
@@ -92,6 +113,10 @@ def closed_forms(reps: int, rng):
         calls[f"calibrate {m}"] = lambda m=m: handeye.calibrate(G, C, method=m, refine=False)
         calls[f"solve_axxb {m}"] = lambda m=m: handeye.solve_axxb(A, B, method=m)
     calls["calibrate (default)"] = lambda: handeye.calibrate(G, C)
+    # the leave-one-out cross-validation is computed when the result's field is first read
+    calls["calibrate (default), cross-validation read"] = lambda: handeye.calibrate(G, C).cross_validation
+    if kernels.numba_available():
+        calls["calibrate (default), numba kernels"] = lambda: with_kernels("numba", handeye.calibrate, G, C)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t = interleaved(calls, reps, rng)
@@ -162,18 +187,57 @@ def sensitivity_row(reps: int):
     return float(np.median(ours)), float(np.median(cv)), res
 
 
-def large_row(n: int):
-    rng = np.random.default_rng(3)
-    st = simulate.add_noise(rng, simulate.stations(rng, n), robot_rot=1e-4, sensor_rot=1e-3, sensor_trans=1e-3)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        t0, c0 = time.perf_counter(), clock()
-        res = handeye.calibrate(st.base_T_gripper, st.cam_T_target)
-        wall, cpu = time.perf_counter() - t0, clock() - c0
-    import resource
+def large_row(n: int, mode: str = "auto"):
+    """Default ``calibrate`` on ``n`` simulated stations with ``HANDEYE_KERNELS=mode``, in a fresh
+    process (so that the peak memory is this call's): wall, CPU, peak MB, result, X error."""
+    code = f"""
+import os, sys, time, json, resource, warnings
+os.environ["{kernels.ENV}"] = "{mode}"
+import numpy as np, handeye
+from handeye import simulate, se3
+rng = np.random.default_rng(3)
+st = simulate.add_noise(rng, simulate.stations(rng, {n}), robot_rot=1e-4, sensor_rot=1e-3, sensor_trans=1e-3)
+warnings.simplefilter("ignore")
+t0, c0 = time.perf_counter(), time.process_time()
+res = handeye.calibrate(st.base_T_gripper, st.cam_T_target)
+wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+er, et = se3.pose_error(res.X, st.X)
+print(json.dumps(dict(wall=wall, cpu=cpu, rss=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      motions=int(res.n_motions), pairing=res.pairing, err=[float(er), float(et)])))
+"""
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    return wall, cpu, rss, res, se3.pose_error(res.X, st.X)
+
+#: What the numbers say (written from the runs recorded in docs/benchmarks.md; see the note of issue 14).
+READING = """**Reading.**  (to be written from the final run)"""
+
+COMPILE_N = 6000
+
+
+def compile_row() -> tuple:
+    """Wall seconds of two fresh processes calibrating ``COMPILE_N`` stations with numba forced: the
+    first with an empty kernel cache (``NUMBA_CACHE_DIR``), the second with the cache it left."""
+    import tempfile
+
+    code = f"""
+import os, warnings
+import numpy as np, handeye
+from handeye import simulate
+rng = np.random.default_rng(3)
+st = simulate.add_noise(rng, simulate.stations(rng, {COMPILE_N}), robot_rot=1e-4, sensor_rot=1e-3, sensor_trans=1e-3)
+warnings.simplefilter("ignore")
+handeye.calibrate(st.base_T_gripper, st.cam_T_target)
+"""
+    with tempfile.TemporaryDirectory() as d:
+        env = dict(os.environ, PYTHONPATH=str(ROOT / "src"), NUMBA_CACHE_DIR=d, **{kernels.ENV: "numba"})
+        out = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)
+            out.append(time.perf_counter() - t0)
+    return tuple(out)
 
 
 def startup_row(reps: int):
@@ -196,6 +260,8 @@ def main() -> None:
     ap.add_argument("--sensitivity-reps", type=int, default=3)
     ap.add_argument("--startup-reps", type=int, default=9)
     ap.add_argument("--large", type=int, default=1_000_000, help="stations of row 5 (0: skip)")
+    ap.add_argument("--large-numpy", type=int, default=1_000_000,
+                    help="stations of the numpy-kernel run of row 5 (0: skip; only when numba is installed)")
     ap.add_argument("--label", default="", help="a word for the section heading (e.g. before / after)")
     args = ap.parse_args()
     t_start = time.perf_counter()
@@ -229,12 +295,20 @@ def main() -> None:
     summary.append(["`handeye.sensitivity`, 10,000 trials x 20 stations, all pairs", f"{ts:.2f} s "
                     f"({tcv / ts:.1f}x faster than the OpenCV loop, {tcv:.1f} s)", "under 1 s",
                     "met" if ts < 1.0 else "not met"])
-    large = None
+    large, large_np, compile_s = None, None, None
     if args.large:
-        wall, cpu, rss, lres, lerr = large_row(args.large)
-        large = (wall, cpu, rss, lres, lerr)
-        summary.append([f"{args.large:,} stations from arrays, default `calibrate`", f"{cpu:.1f} s CPU ({wall:.1f} s wall)",
-                        "under 30 s (at 1,000,000)", "met" if cpu < 30.0 and args.large >= 1_000_000 else "not met"])
+        if kernels.numba_available():
+            compile_s = compile_row()
+        large = large_row(args.large, "auto")
+        how = "numba kernels" if kernels.numba_available() and args.large >= kernels.NUMBA_MIN_STATIONS else "numpy"
+        summary.append([f"{args.large:,} stations from arrays, default `calibrate` ({how})",
+                        f"{large['cpu']:.1f} s CPU ({large['wall']:.1f} s wall)", "under 30 s (at 1,000,000)",
+                        "met" if large["cpu"] < 30.0 and args.large >= 1_000_000 else "not met"])
+        if args.large_numpy and how != "numpy":
+            large_np = large_row(args.large_numpy, "numpy")
+            summary.append([f"{args.large_numpy:,} stations, the same with `HANDEYE_KERNELS=numpy` (no numba)",
+                            f"{large_np['cpu']:.1f} s CPU ({large_np['wall']:.1f} s wall)", "under 30 s (at 1,000,000)",
+                            "met" if large_np["cpu"] < 30.0 and args.large_numpy >= 1_000_000 else "not met"])
     su = startup_row(args.startup_reps)
     rh = su["handeye --help"] / su[NUMPY]
     summary.append(["`handeye --help` (fresh process)", f"{1e3 * su['handeye --help']:.0f} ms = {rh:.2f} x "
@@ -245,14 +319,18 @@ def main() -> None:
              or k == "calibrate(refine=False)"]
     label = f" ({args.label})" if args.label else ""
     large_txt = ""
-    if large:
-        wall, cpu, rss, lres, (er, et) = large
-        large_txt = (f"\n\n{args.large:,} stations (simulated look-at views, robot 1e-4 rad, sensor 1e-3 rad / 1 mm "
-                     f"noise), `calibrate(G, C)` with the defaults: {cpu:.1f} s CPU, {wall:.1f} s wall, peak memory "
-                     f"of the benchmark process {rss:.0f} MB, {lres.n_motions:,} motions for the closed form "
-                     f"({lres.pairing} pairing), X error {float(er):.2g} deg / {float(et):.2g} mm.")
-    large_mb = f"{large[2]:.0f}" if large else "(not run)"
-    large_factor = f"{large[1] / 30.0:.0f}" if large else "(not run)"
+    for n, lr, mode in ((args.large, large, "auto"), (args.large_numpy, large_np, "numpy")):
+        if lr:
+            er, et = lr["err"]
+            large_txt += (f"\n\n{n:,} stations (simulated look-at views, robot 1e-4 rad, sensor 1e-3 rad / 1 mm "
+                          f"noise), `calibrate(G, C)` with the defaults and `HANDEYE_KERNELS={mode}`, in a fresh process: "
+                          f"{lr['cpu']:.1f} s CPU, {lr['wall']:.1f} s wall, peak memory of that process {lr['rss']:.0f} MB, "
+                          f"{lr['motions']:,} motions for the closed form ({lr['pairing']} pairing), X error "
+                          f"{er:.2g} deg / {et:.2g} mm.")
+    if compile_s:
+        large_txt += (f"  The numba kernels are compiled on their first use and cached on disk: a fresh process "
+                      f"calibrating {COMPILE_N:,} stations with `HANDEYE_KERNELS=numba` took {compile_s[0]:.1f} s wall "
+                      f"with an empty cache and {compile_s[1]:.1f} s with the cache it left.")
     md = f"""## Speed against OpenCV (issue 14, `benchmarks/bench_speed.py`){label}
 
 {machine()}.  One BLAS thread (`OPENBLAS_NUM_THREADS=OMP_NUM_THREADS=MKL_NUM_THREADS=1`, set
@@ -295,36 +373,9 @@ Start-up, median of {args.startup_reps} fresh processes each (interleaved): `han
 {1e3 * su['handeye --help']:.0f} ms, `python -c "import handeye"` {1e3 * su["python -c 'import handeye'"]:.0f} ms,
 `python -c "import numpy"` {1e3 * su["python -c 'import numpy'"]:.0f} ms.
 
-**Reading.**  All pairs cost O(N) (docs/allpairs.md): the Monte Carlo row solves 20
-stations per trial instead of 190 motions.  The refinement's variance components (REML) are
-updated by Fisher scoring far from the optimum and by Newton steps with the observed (or
-average) information near it, with no step along directions the data cannot tell apart
-(`handeye.refinement.variance._reml_newton_step_columns`); the old scoring alone converged
-linearly, by a factor of only about 0.75 per iteration when components are nearly confounded,
-which is why 10 arm + PnP stations took 42 + 38 iterations (bench_validate's 286-428 ms, wall time
-on the loaded machine) and now take the count above.  The optimum is the same: bench_refine
-and bench_trust (`--quick`, before and after) give identical accuracy, coverage and scale-check
-tables; bench_realdata `--quick` differs in one 8-station trial, where the new iteration stops
-at a higher restricted likelihood than the old one's stopping point.  What is not met, and why:
-the 20-station rows are call overhead, not arithmetic.  `solve_axxb` alone beats its OpenCV namesakes, but `calibrate(refine=False)`
-adds pose validation, Lemma 2 and its noise test, the half-turn check, Z, residuals, the
-outlier-station refit and the scale check's jackknife, some 60 numpy calls of 30-100 us each,
-where 10x OpenCV's TSAI would leave 0.16 ms for all of them; the default `calibrate` runs two
-maximum-likelihood refinements with estimated noise (each iteration some 100 numpy calls), the
-Kenward-Roger correction and the leave-one-out cross-validation, where OpenCV's PARK is one
-closed form in C++.  Dropping the scale check's refit (its standard error from the first fit
-with the noise held) was tried and rejected: at 8-20 stations it moved the scale by up to
-0.4 of its standard deviation and changed that deviation by up to 70 %, because freeing the scale
-changes the noise estimate.  Large inputs: per station and iteration the refinement makes a
-few dozen batched products of 6 x 12 matrices, which numpy runs at about 1 GFlop/s here (the
-2 x 6-12 iterations above, each some 10 passes over per-station arrays, and the closed form on
-the 4 N strided motions); the memory now stays near 5-6 kB per station (one array for the
-pose-noise Jacobians, the REML terms summed in blocks of 16,384 stations, the motion stacks
-freed before the refinement), so 1,000,000 stations run in {large_mb} MB, but under 30 s they
-would need the refinement about {large_factor} times cheaper (a compiled per-station kernel),
-which this change does not add.
+{READING}
 
-Run: `PYTHONPATH=src python benchmarks/bench_speed.py --reps {args.reps} --large {args.large}`
+Run: `PYTHONPATH=src python benchmarks/bench_speed.py --reps {args.reps} --large {args.large} --large-numpy {args.large_numpy}`
 ({time.perf_counter() - t_start:.0f} s).
 """
     write_section("speed" + (f"-{args.label}" if args.label else ""), md)
