@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from conftest import seeded
 
-from handeye import reduced, se3, simulate
+from handeye import Noise, reduced, se3, simulate
 from handeye.errors import OptionError
 from handeye.motions import robot_poses
 from handeye.refinement import _kernels, model, solver
@@ -153,6 +153,16 @@ def test_model_kernel_equals_numpy(setup, estimate_scale, monkeypatch, rng):
     assert J.shape == Jk.shape == (40, 6, 13 if estimate_scale else 12) and Jn.shape == Jnk.shape == (40, 6, 12)
     for a, b in ((r, rk), (J, Jk), (Jn, Jnk)):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())
+    r2, r2k = _both(monkeypatch, lambda: model._residual_vectors(P, C, X, Z, 0.93))
+    np.testing.assert_array_equal(r2, r)
+    np.testing.assert_array_equal(r2k, rk)
+    # the kernel writes every entry of the arrays it is given (the refinement reuses them)
+    monkeypatch.setenv("HANDEYE_KERNELS", "numba")
+    out = tuple(np.full_like(a, np.nan) for a in (Jk, Jnk, rk))
+    got = model._model(P, C, X, Z, 0.93, setup, estimate_scale, out=out)
+    assert all(g is o for g, o in zip(got, out))
+    for a, b in zip(got, (Jk, Jnk, rk)):
+        np.testing.assert_array_equal(a, b)
 
 
 def _linearization(rng, n, setup, kind="auto", p_fixed=None):
@@ -176,6 +186,10 @@ def test_covariance_factor_and_sums_kernels_equal_numpy(kind, setup, monkeypatch
     f, fk = _both(monkeypatch, lambda: V._factor(S))
     np.testing.assert_allclose(fk[0], f[0], rtol=1e-10, atol=1e-12 * np.abs(f[0]).max())
     assert abs(fk[1] - f[1]) < 1e-10 * abs(f[1]) and np.array_equal(fk[2], f[2])
+    g, gk = _both(monkeypatch, lambda: V._factor_components(theta, E, Jall))
+    for a in (g, gk):
+        np.testing.assert_allclose(a[0], f[0], rtol=1e-10, atol=1e-12 * np.abs(f[0]).max())
+        assert abs(a[1] - f[1]) < 1e-10 * abs(f[1]) and np.array_equal(a[2], f[2])
     Pinv = f[0]
     (H, b, d2), (Hk, bk, d2k) = _both(monkeypatch, lambda: V._weighted_sums(Pinv, J, r, w))
     for a, c in ((H, Hk), (b, bk), (d2, d2k)):
@@ -199,6 +213,11 @@ def test_factor_kernel_refuses_what_numpy_refuses(monkeypatch, rng):
     S[4] = -S[4]                                               # one station not positive definite
     f, fk = _both(monkeypatch, lambda: V._factor(S))
     assert f is None and fk is None
+    th = theta.copy()
+    th[:2] = 0.0
+    th[2:] = -th[2:]                                           # negative variances: none is
+    f, fk = _both(monkeypatch, lambda: V._factor_components(th, E, Jall))
+    assert f is None and fk is None
     S = V.component_covariance(theta, E, Jall)
     u = np.full(6, 0.4) + rng.uniform(0, 0.01, 6)
     S[2] = (np.outer(u, u) + 5e-16 * np.eye(6)) * 1e-6       # nearly singular: flagged
@@ -208,11 +227,14 @@ def test_factor_kernel_refuses_what_numpy_refuses(monkeypatch, rng):
 
 # --- whole refinements -------------------------------------------------------------------------------
 
-CASES = [dict(), dict(estimate_scale=True), dict(fixed=True), dict(noise="diagonal"), dict(loss="huber")]
+CASES = [dict(), dict(estimate_scale=True), dict(fixed=True), dict(noise="diagonal"), dict(loss="huber"),
+         dict(noise=Noise(robot_rot=2e-4, robot_trans=2e-4, sensor_rot=np.radians(0.1), sensor_trans=1e-3),
+              estimate_scale=True)]
+NAMES = ["default", "scale", "dof4", "diagonal", "huber", "given-noise"]
 RUNS = [(setup, i) for setup in SETUPS for i in range(len(CASES)) if setup == "eye_in_hand" or not CASES[i].get("fixed")]
 
 
-@pytest.mark.parametrize("setup, i", RUNS, ids=[f"{s}-{['default', 'scale', 'dof4', 'diagonal', 'huber'][i]}" for s, i in RUNS])
+@pytest.mark.parametrize("setup, i", RUNS, ids=[f"{s}-{NAMES[i]}" for s, i in RUNS])
 def test_refinement_is_the_same_on_both_paths(setup, i, monkeypatch):
     """Whole refinements (Gauss-Newton, REML, Kenward-Roger, Satterthwaite) on both paths: the same
     iterations and results to rounding, for both setups, the scale, the 4-dof model (``fixed``),
@@ -234,12 +256,13 @@ def test_refinement_is_the_same_on_both_paths(setup, i, monkeypatch):
     # ridge (which moves no residual covariance: compared through residual_cov)
     robust = bool(case.get("loss"))
     tol = 1e-8 if robust else 1e-10
-    names = ("X", "Z", "covariance_full", "mahalanobis", "weights", "residual_cov") + (() if robust else ("theta",))
+    names = ("X", "Z", "covariance_full", "mahalanobis", "weights", "residual_cov") + (() if robust or a.theta is None
+                                                                                         else ("theta",))
     for name in names:
         np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=tol,
                                    atol=tol * np.abs(getattr(a, name)).max(), err_msg=name)
     assert abs(a.scale - b.scale) < 1e-12 and abs(a.cost - b.cost) <= tol * a.cost
-    for key in ("dof_effective",) + (() if robust else ("sigmas_std",)):
+    for key in () if a.kind is None else ("dof_effective",) + (() if robust else ("sigmas_std",)):
         va = np.array([v if v is not None else np.nan for v in a.noise[key].values()], float)
         vb = np.array([v if v is not None else np.nan for v in b.noise[key].values()], float)
         np.testing.assert_allclose(vb, va, rtol=10 * tol, err_msg=key)

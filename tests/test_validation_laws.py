@@ -199,3 +199,69 @@ def test_target_moved_fit_equals_explicit_gls(setup):
         np.testing.assert_allclose(v.Z_new, Z_new, rtol=0, atol=1e-12)
         res = r.ravel() + L @ dz
         assert v.statistic == pytest.approx(float(res @ Wi @ res), rel=1e-8)
+
+
+def test_distributions_equal_scipy_stats():
+    """validation's chi2 / F functions (scipy.special, no scipy.stats import) give scipy.stats'
+    numbers, bit for bit, on and off their supports and at invalid parameters."""
+    from scipy import stats
+
+    x = np.r_[-1.0, -0.0, 0.0, 1e-300, 1e-12, 0.3, 1.0, 5.5, 40.0, 123.4, 1e4, np.inf, np.nan]
+    q = np.r_[-0.1, 0.0, 1e-300, 1e-12, 0.01, 0.05, 0.5, 0.95, 1.0 - 1e-12, 1.0, 1.1, np.nan]
+    dfs = [-1.0, 0.0, 0.5, 1, 2, 3, 6, 11.5, 30, 1e3, 1e6, np.inf]
+    with np.errstate(all="ignore"):          # scipy.stats' own pdf at x = inf
+        _compare_with_stats(stats, x, q, dfs)
+    rng = seeded(408)
+    xs, d1, d2 = rng.exponential(5.0, 200), rng.integers(1, 80, 200), rng.uniform(0.5, 300, 200)
+    np.testing.assert_array_equal(V.fdist.sf(xs, d1, d2), stats.f.sf(xs, d1, d2))
+    np.testing.assert_array_equal(V.chi2.sf(xs, d1), stats.chi2.sf(xs, d1))
+
+
+def _compare_with_stats(stats, x, q, dfs):
+    for df in dfs:
+        for name in ("sf", "cdf", "pdf"):
+            np.testing.assert_array_equal(getattr(V.chi2, name)(x, df), getattr(stats.chi2, name)(x, df))
+            assert np.array_equal(getattr(V.chi2, name)(x[5], df), getattr(stats.chi2, name)(x[5], df), equal_nan=True)
+        np.testing.assert_array_equal(V.chi2.isf(q, df), stats.chi2.isf(q, df))
+        for dfd in dfs:
+            np.testing.assert_array_equal(V.fdist.sf(x, df, dfd), stats.f.sf(x, df, dfd))
+
+
+def test_information_of_simulated_components_equals_explicit():
+    """_information_inv (one batched product) equals the inverse of sum_n J_n^T (sum_k theta_k
+    M_nk)^-1 J_n per draw, and _combine equals the explicit sum over components."""
+    rng = seeded(409)
+    for setup in ("eye_in_hand", "eye_to_hand"):
+        st = _stations(rng, 7, setup)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            cal = handeye.calibrate(st.base_T_gripper, st.cam_T_target, setup=setup)
+        m = V.model_of(cal)
+        theta = m.theta[None] * rng.uniform(0.3, 3.0, (5, len(m.theta)))
+        S = V._combine(theta, m.Mk_fit)
+        for b in range(5):
+            Sb = sum(theta[b, k] * m.Mk_fit[k] for k in range(len(m.theta)))
+            np.testing.assert_allclose(S[b], Sb, rtol=1e-13, atol=1e-13 * np.abs(Sb).max())
+            H = sum(m.J_fit[i].T @ np.linalg.inv(Sb[i]) @ m.J_fit[i] for i in range(len(m.J_fit)))
+            np.testing.assert_allclose(V._information_inv(m, theta[b:b + 1])[0], np.linalg.inv(H), rtol=1e-7,
+                                       atol=1e-9 * np.abs(np.linalg.inv(H)).max())
+
+
+def test_cross_validation_in_threads_equals_serial():
+    """Calibrations cross-validated in several threads at once (the kept draws are shared)
+    give the serial results."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = seeded(410)
+    data = [_stations(rng, n, "eye_in_hand") for n in (6, 7, 8, 9, 10, 11)]
+
+    def cv(st):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return handeye.calibrate(st.base_T_gripper, st.cam_T_target).cross_validation
+
+    want = [cv(st) for st in data]
+    V._loo_z.clear()
+    with ThreadPoolExecutor(4) as ex:
+        got = list(ex.map(cv, data * 2))
+    assert got == want * 2
