@@ -492,12 +492,14 @@ def exp_so3(rotvec) -> np.ndarray:
 def log_so3(R) -> np.ndarray:
     """``Log``: rotation vectors ``(..., 3)``, of norm at most pi, of rotations ``(..., 3, 3)``.
 
-    scipy's conversion.  A hand-written one (``atan2`` of the skew part, the quaternion beyond
+    scipy's conversion, the reference.  A hand-written one (``atan2`` of the skew part, the quaternion beyond
     150 degrees; kept in ``benchmarks/bench_rotation.py``) is as fast up to tens of poses and
     2-4 times faster from a thousand, but it differs from scipy in the last bits, and
     ``vision.refine_reprojection``'s variance-component iteration turned out to depend on those
-    bits (tests/test_roundtrip.py diverged with it); one log for everyone, and scipy's is the
-    reference.
+    bits (tests/test_roundtrip.py diverged with it).  The one other route is the quaternion's,
+    ``rotvec_from_quat(quat_from_matrix(R))`` (a dozen array operations, no scipy call), which the
+    calibration's hot paths use (the maximum-likelihood refinement's residuals and the diagnostics)
+    and which agrees with this one to rounding (tests/test_refine_kernels.py).
     """
     R = np.asarray(R, dtype=float)
     return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))

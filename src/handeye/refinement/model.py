@@ -58,15 +58,11 @@ def _residual_vectors(P, C, X, Z, s):
 
 
 def _log_so3(R: np.ndarray) -> np.ndarray:
-    """``Log`` of rotations ``(N, 3, 3)`` through their unit quaternions (:func:`handeye.se3.quat_from_matrix`,
-    Shepperd's method, accurate at every angle): ``phi = 2 atan2(|v|, w) v / |v|`` with ``w >= 0``.
-    The refinement's own (a handful of array operations where scipy's conversion costs a hundred
-    microseconds per call); it agrees with :func:`handeye.se3.log_so3` to rounding (tested)."""
-    q = se3.quat_from_matrix(R)
-    v, qw = q[:, :3], q[:, 3]
-    nv = np.sqrt(np.sum(v * v, -1))
-    zero = nv == 0.0
-    return v * np.where(zero, 2.0 / np.where(zero, qw, 1.0), 2.0 * np.arctan2(nv, qw) / np.where(zero, 1.0, nv))[:, None]
+    """``Log`` of rotations ``(N, 3, 3)`` through their unit quaternions: :func:`handeye.se3.rotvec_from_quat`
+    of :func:`handeye.se3.quat_from_matrix` (Shepperd's method, accurate at every angle), a handful of
+    array operations where scipy's conversion costs a hundred microseconds per call; it agrees
+    with :func:`handeye.se3.log_so3` to rounding (tested)."""
+    return se3.rotvec_from_quat(se3.quat_from_matrix(R))
 
 
 def _residuals(P, C, X, Z, s):
