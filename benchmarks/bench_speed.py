@@ -211,7 +211,31 @@ print(json.dumps(dict(wall=wall, cpu=cpu, rss=resource.getrusage(resource.RUSAGE
 
 
 #: What the numbers say (written from the runs recorded in docs/benchmarks.md; see the note of issue 14).
-READING = """**Reading.**  (to be written from the final run)"""
+READING = """**Reading.**  All pairs cost O(N) (docs/allpairs.md): the Monte Carlo row solves 20
+stations per trial instead of 190 motions.  The closed-form path converts each station rotation
+once (the motions' quaternions are products of the stations'), takes the observability, Lemma 2's
+noise test and the off-axis scatter from station sums and the 4 x 4 quaternion moment, fits the
+outlier check's N leave-one-out problems in one batched step, and calls no scipy `Rotation`; what
+is left of `calibrate(refine=False)` is a flat profile of about fifteen diagnostics (the outlier
+check, the motion statistics, the scale check's jackknife, the sign-consistent Zhuang-Roth sums,
+the planarity test, pose validation, ...), each a few dozen numpy calls of 1-2 us.  Keeping every
+diagnostic, numpy's call overhead puts its floor near 1.5-2 ms, an order of magnitude above 10x
+OpenCV; reaching that would take the whole diagnostic chain compiled, and numba's import (about
+half a second in a fresh process) does not pay back on tens of stations, so small calibrations
+stay on numpy.  The default `calibrate` spends most of its time in its two maximum-likelihood
+refinements with estimated noise (the fit, and the scale check's refit with the scale free, which
+was kept because taking the scale's error from the first fit moved it by up to 0.4 sigma); each
+runs about twenty restricted-likelihood evaluations of some 25 array operations, now from one pass
+over the stations for every REML sum, with Kenward-Roger's B only ever contracted with the
+component weights.  The leave-one-out cross-validation is computed when the result's
+`cross_validation` is first read (by the summary, the result file, the report); the table shows
+the default with and without it.  Large inputs: the refinement's per-station arithmetic (model and
+Jacobians, the residual covariances' factors, the Gauss-Newton, REML and Kenward-Roger sums) runs in
+compiled station-by-station kernels with numba (`pip install "handeye[fast]"`; `HANDEYE_KERNELS`
+chooses, `auto` from 10,000 stations), equal to the numpy path to rounding (tests/test_refine_kernels.py);
+about half of what remains at 1,000,000 stations is the closed form and its diagnostics on the
+4 N strided motions, and the kernels' REML sums run some 5,000 multiply-adds per station and
+iteration, so under 30 s is not reached."""
 
 COMPILE_N = 6000
 
