@@ -71,3 +71,31 @@ def test_closed_form_scale_equals_explicit_rows():
     np.testing.assert_allclose(s, fit(slice(None)), rtol=1e-12)
     loo = np.array([fit(~(pairs == k).any(1)) for k in range(30)])
     np.testing.assert_allclose(sd, np.sqrt(29 / 30 * np.sum((loo - loo.mean()) ** 2)), rtol=1e-8)
+
+
+def test_scale_normal_equations_written_out_equal_the_rows():
+    """The many-motion form of the closed-form scale's per-motion normal equations equals the rows'
+    products (the few-motion form)."""
+    rng = seeded(9)
+    st, m = _motions(rng, 30)
+    A, B, R_X = m.A, m.B, st.X[:3, :3]
+    rows = np.concatenate([A[:, :3, :3] - np.eye(3), -(B[:, :3, 3] @ R_X.T)[:, :, None]], -1)
+    rowsT = np.swapaxes(rows, -1, -2)
+    Nm, bm = calibration._scale_normal_equations(A, B, R_X)
+    np.testing.assert_allclose(Nm, (rowsT @ rows).reshape(-1, 16), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(bm, (rowsT @ -A[:, :3, 3:])[:, :, 0], rtol=0, atol=1e-12)
+
+
+def test_many_motion_products_equal_the_few_motion_forms():
+    """Beyond motions._FEW_MOTIONS the motion stacks and quaternions take the forms that gather less;
+    they equal the 4 x 4 products and the converted stacks."""
+    n = motions._FEW_MOTIONS // 4 + 50                     # strided: about 4 n motions, beyond the switch
+    _, m = _motions(seeded(21), n)
+    assert len(m.pairs) > motions._FEW_MOTIONS
+    i, j = m.pairs[:, 0], m.pairs[:, 1]
+    np.testing.assert_allclose(m.A, se3.inv(m.robot)[i] @ m.robot[j], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(m.B, m.sensor[i] @ se3.inv(m.sensor)[j], rtol=0, atol=1e-13)
+    for q, T in ((m.qa, m.A), (m.qb, m.B)):
+        ref = se3.quat_from_matrix(T[:, :3, :3])
+        np.testing.assert_allclose(np.abs(np.einsum("mi,mi->m", q, ref)), 1.0, atol=1e-12)
+        assert (q[:, 3] >= 0).all()

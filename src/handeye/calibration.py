@@ -471,17 +471,10 @@ SCALE_JACKKNIFE_BELOW = 10
 _INCIDENCE_MAX = 200_000
 
 
-def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
-    """Scale of Shiu & Ahmad's translation equations (:func:`handeye.refinement.solve_translation_and_scale`)
-    with a jackknife standard deviation over the stations (the all-pairs motions are correlated,
-    so the least-squares formula would understate it)."""
-    m = m.explicit()             # all pairs of many stations: their strided subset
-    A, B, pairs = m.A, m.B, m.pairs
-    # the normal equations of solve_translation_and_scale's rows, per motion, and every
-    # leave-one-out fit from them at once: the sums over all motions less the sums over the
-    # motions of the left-out station (one product with the station-motion incidence matrix)
-    # rows [R_A - I | u] (3 x 4), u = -R_X t_B, right-hand side -t_A: their products written out,
-    # (R_A - I)^T (R_A - I) = 2 I - R_A - R_A^T (orthogonal R_A), without forming the rows
+def _scale_normal_equations(A, B, R_X):
+    """Per-motion normal equations ``(M, 16)``, ``(M, 4)`` of :func:`_closed_form_scale`'s rows
+    ``[R_A - I | u]`` (3 x 4), ``u = -R_X t_B``, right-hand side ``-t_A``: their products written
+    out, ``(R_A - I)^T (R_A - I) = 2 I - R_A - R_A^T`` (orthogonal ``R_A``), without forming the rows."""
     RA, tA = A[:, :3, :3], A[:, :3, 3]
     u = B[:, :3, 3] @ -R_X.T
     Nm = np.empty((len(A), 4, 4))
@@ -495,6 +488,25 @@ def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
     bm = np.empty((len(A), 4))
     bm[:, :3] = tA - np.einsum("mji,mj->mi", RA, tA)                  # -(R_A - I)^T t_A
     bm[:, 3] = -np.einsum("mi,mi->m", u, tA)
+    return Nm, bm
+
+
+def _closed_form_scale(m, R_X, n, _refine) -> tuple[float, float | None]:
+    """Scale of Shiu & Ahmad's translation equations (:func:`handeye.refinement.solve_translation_and_scale`)
+    with a jackknife standard deviation over the stations (the all-pairs motions are correlated,
+    so the least-squares formula would understate it)."""
+    m = m.explicit()             # all pairs of many stations: their strided subset
+    A, B, pairs = m.A, m.B, m.pairs
+    # the normal equations of solve_translation_and_scale's rows, per motion, and every
+    # leave-one-out fit from them at once: the sums over all motions less the sums over the
+    # motions of the left-out station (one product with the station-motion incidence matrix)
+    if len(A) <= motions._FEW_MOTIONS:
+        # few motions: the rows formed and multiplied (fewer numpy calls, the same values to rounding)
+        rows = np.concatenate([A[:, :3, :3] - np.eye(3), -(B[:, :3, 3] @ R_X.T)[:, :, None]], -1)   # (M, 3, 4)
+        rowsT = np.swapaxes(rows, -1, -2)
+        Nm, bm = (rowsT @ rows).reshape(-1, 16), (rowsT @ -A[:, :3, 3:])[:, :, 0]
+    else:
+        Nm, bm = _scale_normal_equations(A, B, R_X)
     Nt, bt = Nm.sum(0).reshape(4, 4), bm.sum(0)
     s = float(np.linalg.lstsq(Nt, bt, rcond=None)[0][3])
     if not s > 0:                # refused by the least squares on the motions, with its reason

@@ -175,9 +175,36 @@ def _motion_quaternions(m, robot: bool) -> np.ndarray:
     # product matrix gathered)
     left = se3.quat_conjugate(q) if robot else q
     right = q if robot else se3.quat_conjugate(q)
-    out = se3.quat_multiply(left[..., i, :], right[..., j, :])
+    if i.size <= _FEW_MOTIONS:
+        # few motions: the product as one matrix per station, L(p_i^*) p_j, L(c_i) c_j^* (fewer calls)
+        L = (q @ (_CONJ_LEFT if robot else _LEFT)).reshape(q.shape[:-1] + (4, 4))
+        out = (L[..., i, :, :] @ right[..., j, :, None])[..., 0]
+    else:
+        out = se3.quat_multiply(left[..., i, :], right[..., j, :])
     out *= np.where(out[..., 3:] < 0, -1.0, 1.0)
     return out
+
+
+#: Up to this many motions the motion products take the forms with fewer numpy calls; beyond, the
+#: forms that gather less memory (the same values to rounding: tests/test_closed_form_sums.py).
+_FEW_MOTIONS = 4096
+
+
+def _product_maps() -> tuple[np.ndarray, np.ndarray]:
+    """``W`` (4, 16) with ``(q @ W).reshape(4, 4) = L`` such that ``L p = q^* p`` (robot motions) and
+    ``L p = q p`` (sensor motions), Hamilton products of scalar-last quaternions."""
+    E = np.eye(4)
+    out = []
+    for conj in (True, False):
+        W = np.zeros((4, 4, 4))          # [m, k, n]: (q p)_k = sum_mn q_m p_n W[m, k, n]
+        for a in range(4):
+            for b in range(4):
+                W[a, :, b] = se3.quat_multiply(se3.quat_conjugate(E[a]) if conj else E[a], E[b])
+        out.append(W.reshape(4, 16))
+    return out[0], out[1]
+
+
+_CONJ_LEFT, _LEFT = _product_maps()
 
 
 _ROTATION_QUANTITIES = {
@@ -217,6 +244,8 @@ def _products(L: np.ndarray, i: np.ndarray, R: np.ndarray, j: np.ndarray) -> np.
     """``L[i] @ R[j]`` for rigid transforms: the rotation and translation parts of the stations made
     contiguous once (N of them), then gathered and multiplied as 3 x 3 stacks (no (M, 4, 4) copies of
     the factors, no fancy indexing of strided views)."""
+    if i.size <= _FEW_MOTIONS:     # few motions: one 4 x 4 product (fewer calls, the same values to rounding)
+        return L[..., i, :, :] @ R[..., j, :, :]
     RL = np.ascontiguousarray(L[..., :3, :3])[..., i, :, :]
     out = np.empty(RL.shape[:-2] + (4, 4))
     out[..., :3, :3] = RL @ np.ascontiguousarray(R[..., :3, :3])[..., j, :, :]
