@@ -51,3 +51,22 @@ def quiet(fn, *a, **k):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return fn(*a, **k)
+
+
+def write_rig_csv(tmp_path, rs, cams) -> None:
+    """The robot file and one file per camera (``id,x,y,z,qx,qy,qz,qw``; a camera's file lists only
+    the stations it saw) of simulated rig stations ``rs`` (:func:`handeye.simulate.rig_stations`)."""
+    from handeye import se3
+
+    def rows(T):
+        return np.concatenate([T[:, :3, 3], se3.quat_from_matrix(T[:, :3, :3])], 1)
+
+    def text(ids, R):
+        return "id,x,y,z,qx,qy,qz,qw\n" + "".join(
+            f"s{k}," + ",".join(f"{v:.17g}" for v in r) + "\n" for k, r in zip(ids, R))
+
+    (tmp_path / "robot.csv").write_text(text(range(len(rs.base_T_gripper)), rows(rs.base_T_gripper)))
+    for c in cams:
+        C = rs.cam_T_target[(c, "target")]
+        seen = np.flatnonzero(~np.isnan(C).all(axis=(1, 2)))
+        (tmp_path / f"{c}.csv").write_text(text(seen, rows(C[seen])))

@@ -10,7 +10,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 import yaml
-from conftest import seeded
+from conftest import RIG_PNP, seeded, write_rig_csv
 
 from handeye import se3, simulate
 from handeye.cli import main
@@ -19,23 +19,10 @@ from handeye.io import read_result
 from handeye.io.rig import check_rig_result, read_rig_result, rig_export_text, rig_result_dict
 from handeye.rig import calibrate_rig
 
-PNP = dict(sensor_rot=float(np.radians(0.05)), sensor_trans=2e-4)
-
-
-def _rows(T):
-    return np.concatenate([T[:, :3, 3], se3.quat_from_matrix(T[:, :3, :3])], 1)
-
 
 def write_rig(tmp_path, rng, cams=("left", "right"), miss=0.3):
-    rs = simulate.rig_stations(rng, 10, cameras=cams, miss=miss, **PNP)
-    head = "id,x,y,z,qx,qy,qz,qw\n"
-    (tmp_path / "robot.csv").write_text(head + "".join(
-        f"s{k}," + ",".join(f"{v:.17g}" for v in r) + "\n" for k, r in enumerate(_rows(rs.base_T_gripper))))
-    for c in cams:
-        C = rs.cam_T_target[(c, "target")]
-        seen = np.flatnonzero(~np.isnan(C).all(axis=(1, 2)))
-        (tmp_path / f"{c}.csv").write_text(head + "".join(
-            f"s{k}," + ",".join(f"{v:.17g}" for v in _rows(C[k:k + 1])[0]) + "\n" for k in seen))
+    rs = simulate.rig_stations(rng, 10, cameras=cams, miss=miss, **RIG_PNP)
+    write_rig_csv(tmp_path, rs, cams)
     return rs
 
 
@@ -96,7 +83,7 @@ def test_cli_rig_errors_name_file_line_and_camera(tmp_path, capsys, monkeypatch)
 
 def test_rig_file_hostile_fields_are_refused(tmp_path):
     rng = seeded(9)
-    rs = simulate.rig_stations(rng, 8, cameras=("a", "b"), **PNP)
+    rs = simulate.rig_stations(rng, 8, cameras=("a", "b"), **RIG_PNP)
     data = rig_result_dict(calibrate_rig(rs.base_T_gripper, rs.cam_T_target))
     check_rig_result(copy.deepcopy(data))
     cases = [
@@ -124,7 +111,7 @@ def test_rig_file_hostile_fields_are_refused(tmp_path):
 def test_rig_exports_quote_every_name():
     """Names that pass as ROS names still reach each language quoted (and XML-escaped)."""
     rng = seeded(13)
-    rs = simulate.rig_stations(rng, 8, cameras=("cam/left_1", "cam/right_2"), **PNP)
+    rs = simulate.rig_stations(rng, 8, cameras=("cam/left_1", "cam/right_2"), **RIG_PNP)
     data = check_rig_result(rig_result_dict(calibrate_rig(rs.base_T_gripper, rs.cam_T_target,
                                                           parent_frame="robot/tool0")))
     ast.parse(rig_export_text(data, "launch"))

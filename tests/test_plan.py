@@ -299,3 +299,14 @@ def test_cli_wrong_command_line_exits_2(files):
     with pytest.raises(SystemExit) as e:
         cli.main(["plan", "choose", "--setup", "eye-in-hand"])
     assert e.value.code == 2
+
+
+def test_the_perpendicular_axis_does_not_depend_on_rounding_level_components():
+    from handeye.plan.evaluation import _perpendicular
+
+    for axis, want in (([0, 0, 1], "x"), ([1, 0, 0], "y"), ([0, 1, 0], "x")):
+        a = np.array(axis, float)
+        for eps in ([1e-17, 0, 0], [0, 1e-17, 0], [0, 0, 1e-17], [-1e-16, 3e-17, -2e-17]):
+            assert _perpendicular(a + np.array(eps)) == want
+    assert _perpendicular(np.array([0.1, 0.9, 0.4])) == "x"
+    assert _perpendicular(np.array([0.5, 0.05, 0.86])) == "y"

@@ -7,7 +7,7 @@ import copy
 
 import numpy as np
 import pytest
-from conftest import RIG_CAMS, RIG_PNP, RIG_WHITE, quiet, seeded
+from conftest import RIG_CAMS, RIG_PNP, RIG_WHITE, quiet, seeded, write_rig_csv
 
 import handeye
 from handeye import simulate
@@ -158,28 +158,12 @@ def test_hostile_scale_inputs():
     assert all(900 < v["scale"] < 1100 for v in rig.scale_check if v["camera"] == "b")
 
 
-def _write(tmp_path, rs, cams):
-    from handeye import se3
-
-    def rows(T):
-        return np.concatenate([T[:, :3, 3], se3.quat_from_matrix(T[:, :3, :3])], 1)
-
-    head = "id,x,y,z,qx,qy,qz,qw\n"
-    (tmp_path / "robot.csv").write_text(head + "".join(
-        f"s{k}," + ",".join(f"{v:.17g}" for v in r) + "\n" for k, r in enumerate(rows(rs.base_T_gripper))))
-    for c in cams:
-        C = rs.cam_T_target[(c, "target")]
-        seen = np.flatnonzero(~np.isnan(C).all(axis=(1, 2)))
-        (tmp_path / f"{c}.csv").write_text(head + "".join(
-            f"s{k}," + ",".join(f"{v:.17g}" for v in rows(C[k:k + 1])[0]) + "\n" for k in seen))
-
-
 def test_cli_rig_scale_check_exits_3_and_estimate_scale_runs(tmp_path, capsys, monkeypatch):
     """A camera whose translations are 3 % long (20 stations): 'handeye calibrate' names it,
     exits 3 and withholds the exports; --estimate-scale calibrates it and prints its scale."""
     rng = seeded(46)
     rs = simulate.rig_stations(rng, 20, cameras=("left", "right"), miss=0.1, **WHITE, camera_scale={"right": 1.03})
-    _write(tmp_path, rs, ("left", "right"))
+    write_rig_csv(tmp_path, rs, ("left", "right"))
     monkeypatch.chdir(tmp_path)
     argv = ["calibrate", "--robot", "robot.csv", "--sensor", "left=left.csv", "--sensor", "right=right.csv",
             "--setup", "eye-in-hand", "-o", "rig.yaml", "--export", "rig.urdf"]

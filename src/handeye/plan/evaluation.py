@@ -41,7 +41,10 @@ def _axis_name(v: np.ndarray, frame: str) -> str:
 
 
 def _perpendicular(v: np.ndarray) -> str:
-    return _AXES[int(np.argmin(np.abs(v)))]
+    """The frame axis most nearly perpendicular to ``v``; components within 1e-9 of the smallest
+    tie, and the first of them is named (rounding must not choose between equally good answers)."""
+    a = np.abs(v)
+    return _AXES[int(np.flatnonzero(a <= a.min() + 1e-9)[0])]
 
 
 @dataclass
