@@ -548,33 +548,81 @@ def refine_reprojection(
             sh_t = float(np.sum(w[:, None] * A[:, tr_cols] ** 2 * prior[tr_cols])) / 6.0
             return Npix, prior, Ninv, red, [sh_p, sh_r, sh_t]
 
+        def restricted_loglik(r, J, D, sp2, sr2, st2):
+            """REML log-likelihood of the linearized mixed model (robot corrections as random
+            effects), up to a constant: ``-1/2 [sum_k n_k log s_k^2 + log|C| + v' P v]`` with
+            Henderson's coefficient matrix C (Harville 1977, eq. (3.4))."""
+            Jf = J.reshape(-1, J.shape[-1])
+            prior = np.concatenate([np.zeros(g), np.tile(np.r_[[1 / sr2] * 3, [1 / st2] * 3], n)])
+            C = (Jf.T @ Jf) / sp2 + np.diag(prior)
+            sc = np.sqrt(np.diag(C))
+            logdet = np.linalg.slogdet(C / np.outer(sc, sc))[1] + 2 * float(np.sum(np.log(sc)))
+            quad = float(np.sum(r * r)) / sp2 + float(np.sum(D[:, :3] ** 2)) / sr2 + float(np.sum(D[:, 3:] ** 2)) / st2
+            return -0.5 * (npx * np.log(sp2) + 3 * n * (np.log(sr2) + np.log(st2)) + logdet + quad)
+
         D = np.zeros((n, 6))
         lam = 1e-3
+        start = (sr2, st2)
+        noise_converged = not any(estimated)
+        X, Z, intr, D, r, J, depth, converged, it, lam = lm(X, Z, intr, D, 1 / sp2, 1 / sr2, 1 / st2, True, lam)
+        iters += it
+        loglik = restricted_loglik(r, J, D, sp2, sr2, st2)
         for noise_it in range(1, max_noise_iterations + 1):
-            X, Z, intr, D, r, J, depth, converged, it, lam = lm(X, Z, intr, D, 1 / sp2, 1 / sr2, 1 / st2, True, lam)
-            iters += it
             Npix, prior, Ninv, red, shares = information(J, sp2, sr2, st2)
             if not any(estimated):
                 break
-            new = _helmert(Npix, prior, Ninv, (rot_cols, tr_cols), (npx, 3 * n, 3 * n),
-                           (float(np.sum(r * r)) / sp2, float(np.sum(D[:, :3] ** 2)) / sr2,
-                            float(np.sum(D[:, 3:] ** 2)) / st2), estimated) * np.array([sp2, sr2, st2])
+            quad = (float(np.sum(r * r)) / sp2, float(np.sum(D[:, :3] ** 2)) / sr2, float(np.sum(D[:, 3:] ** 2)) / st2)
+            # A robot component at its floor has (numerically) zero redundancy and a zero row in
+            # Helmert's matrix: solved with the others it returns factors of 1e7-1e11 that depend
+            # on rounding (and on the BLAS kernel), and the iteration cycles.  It is held at the
+            # floor, as a given component, while the REML score there says it would shrink
+            # (v_k' P_k v_k <= r_k, Koch 1999 eq. 3.261's gradient sign); when it says the
+            # component would grow, it restarts from its initial value.
+            at_floor = [False, sr2 <= 2 * floor_r, st2 <= 2 * floor_t]
+            free = [e and not (f and quad[k] <= red[k])
+                    for k, (e, f) in enumerate(zip(estimated, at_floor))]
+            new = _helmert(Npix, prior, Ninv, (rot_cols, tr_cols), (npx, 3 * n, 3 * n), quad, free) \
+                * np.array([sp2, sr2, st2])
+            for k in (1, 2):
+                if free[k] and at_floor[k]:
+                    new[k] = start[k - 1]
             # the pixel variance never vanishes: as in handeye.refinement, it changes by at most a
             # factor 100 per step (an nnls step to exactly zero, seen on 7 images of an exact robot
             # whose own components sit at their floors, would make every weight infinite)
-            new = [min(max(new[0], sp2 / 100.0), sp2 * 100.0) if estimated[0] else new[0],
-                   max(new[1], floor_r), max(new[2], floor_t)]
+            new = np.array([min(max(new[0], sp2 / 100.0), sp2 * 100.0) if estimated[0] else new[0],
+                            max(new[1], floor_r), max(new[2], floor_t)])
+            # Helmert's step solves the REML equations but need not increase the REML likelihood
+            # (with a component near zero it overshoots and the iteration cycles): the step is
+            # taken only if the likelihood does not fall, else halved in log-variance.
+            old = np.array([sp2, sr2, st2])
+            for _ in range(40):
+                cand = lm(X, Z, intr, D, 1 / new[0], 1 / new[1], 1 / new[2], True, lam)
+                cand_loglik = restricted_loglik(cand[4], cand[5], cand[3], *new)
+                if cand_loglik >= loglik - 1e-10 * abs(loglik):
+                    break
+                new = np.sqrt(new * old)
+            else:
+                # 40 halvings leave the components unchanged to 1e-12: no ascent is left from
+                # here within rounding, a stationary point of the likelihood
+                noise_converged = True
+                break
+            X, Z, intr, D, r, J, depth, converged, it, lam = cand
+            iters += it
+            loglik = cand_loglik
             # a component shrinking to zero converges only linearly; it has stopped mattering
             # once its share of the variance of X is negligible
-            change = max(abs(nw / old - 1) if sh > 1e-3 or k == 0 else 0.0
-                         for k, (nw, old, sh) in enumerate(zip(new, (sp2, sr2, st2), shares)))
-            sp2, sr2, st2 = new
+            change = max(abs(nw / ow - 1) if sh > 1e-3 or k == 0 else 0.0
+                         for k, (nw, ow, sh) in enumerate(zip(new, old, shares)))
+            sp2, sr2, st2 = (float(v) for v in new)
             if change < noise_tol:
+                noise_converged = True
                 break
         # final information at the converged components
         X, Z, intr, D, r, J, depth, converged, it, lam = lm(X, Z, intr, D, 1 / sp2, 1 / sr2, 1 / st2, True, lam)
         iters += it
         Npix, prior, Ninv, red, shares = information(J, sp2, sr2, st2)
+        # the fit is converged only if its noise components are
+        converged = converged and noise_converged
         cov = Ninv[:g, :g]
         comps = {"pixel": {"sigma": float(np.sqrt(sp2)), "redundancy": red[0], "estimated": estimated[0]},
                  "robot_rot": {"sigma": float(np.sqrt(sr2)), "redundancy": red[1], "estimated": estimated[1]},
