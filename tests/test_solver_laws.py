@@ -106,6 +106,56 @@ def test_exact_half_turn_motions(method):
     assert r < 1e-8 and t < 1e-6
 
 
+HALF_TURN_STATIONS = {
+    # three stations: half-turns about x and y (and z = x y) from the first; four rotation
+    # solutions fit exactly (X times the Klein group), the lever arms pick the true one
+    "I,Rx,Ry": ("", "x", "y"),
+    # repeated stations: motions that do not rotate carry no axis
+    "I,Rx,Ry,Rz,I,Rx": ("", "x", "y", "z", "", "x"),
+    # one general motion and half-turns about axes perpendicular to it
+    "I,Rz(60),Rx,Ry": ("", "z60", "x", "y"),
+}
+
+
+def _station_rotations(names):
+    axes = {"x": [1.0, 0, 0], "y": [0, 1.0, 0], "z": [0, 0, 1.0]}
+    return np.array([np.eye(3) if not n else se3.rot(np.array(axes[n[0]]), np.radians(float(n[1:] or 180)))
+                     for n in names])
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("case", list(HALF_TURN_STATIONS))
+def test_half_turn_stations_are_solved_exactly_with_every_pairing(method, case):
+    """Stations whose motions are all 0 or 180 degrees (Zhuang & Roth's Table I setting) but whose
+    translations fix X: exact with every method and pairing, for either setup and any X."""
+    rng = seeded(13)
+    for setup in ("eye_in_hand", "eye_to_hand"):
+        for _ in range(3):
+            X, Z = simulate.random_transform(rng), simulate.random_transform(rng)
+            names = HALF_TURN_STATIONS[case]
+            robot = se3.make(_station_rotations(names), rng.normal(scale=0.3, size=(len(names), 3)))
+            hand = robot if setup == "eye_in_hand" else se3.inv(robot)
+            cam_T_target = se3.inv(X) @ se3.inv(hand) @ Z
+            for pairing in ("all", "reference", "consecutive"):
+                if method in RESTRICTED_HALF_TURN:
+                    with pytest.raises(RESTRICTED_HALF_TURN[method]):
+                        handeye.calibrate(robot, cam_T_target, setup=setup, method=method, pairing=pairing)
+                    continue
+                # the rotations alone admit X and Rot(e, pi) X for the coordinate axes e (robot
+                # side); a method restricted near 180 degrees may reach any of them and must
+                # raise, never answer, when one is there
+                rivals = [X[:3, :3]] + [se3.rot(e, np.pi) @ X[:3, :3] for e in np.eye(3)]
+                if method in RESTRICTED_X_NEAR_PI and max(np.tan(se3.rotation_angle(R) / 2) for R in rivals) > TAN_LIMIT:
+                    try:
+                        res = handeye.calibrate(robot, cam_T_target, setup=setup, method=method, pairing=pairing)
+                    except RESTRICTED_X_NEAR_PI[method]:
+                        continue
+                else:
+                    res = handeye.calibrate(robot, cam_T_target, setup=setup, method=method, pairing=pairing)
+                r, t = se3.pose_error(res.X, X)
+                assert r < 1e-7 and t < 1e-6, (setup, pairing, r, t)
+
+
 @pytest.mark.parametrize("method", METHODS)
 def test_noisy_motions_near_half_turn_are_as_good_as_others(method):
     """Motions at 178-182 degrees (axes flipping with noise) are as accurate as 90-degree ones.

@@ -9,7 +9,7 @@ from conftest import seeded
 import handeye
 from handeye import se3, simulate
 from handeye.noise import perturb
-from handeye.errors import AmbiguousSolutionError, DegenerateMotionError
+from handeye.errors import AmbiguousSolutionError, DegenerateMotionError, SolverError
 from handeye.solvers.shiu_ahmad import one_motion_family
 from handeye.solvers.zhuang_roth import rotation, rotation_from_axes
 
@@ -44,11 +44,40 @@ def test_table_I_from_matrices_is_ambiguous_and_says_so():
     for c in cands:
         E = A[:, :3, :3] @ c[:3, :3] - c[:3, :3] @ B[:, :3, :3]
         assert np.abs(E).max() < 5e-3
-    # the second one is X Rot(k_B1 x k_B2, pi)
+    # the second one is X Rot(k_B1 x k_B2, pi), up to the table's own inconsistency: each candidate
+    # is the least-squares solution for the axis signs it implies, and the printed axes disagree
+    # by 0.027 deg in the angle between the two motions (a rigid X preserves it), which the two
+    # sign patterns spread differently (0.084 deg measured); exact data give 1e-12 (next test)
     n = np.cross(K_B[0], K_B[1])
     X1 = min(cands, key=lambda c: axis_angle(c[:3, :3])[1])
     X2 = max(cands, key=lambda c: axis_angle(c[:3, :3])[1])
-    assert se3.rotation_error_deg(X2[:3, :3], X1[:3, :3] @ se3.rot(n, np.pi)) < 0.05
+    a, b = (K / np.linalg.norm(K, axis=1, keepdims=True) for K in (K_A, K_B))
+    inconsistency = abs(np.degrees(np.arccos(a[0] @ a[1]) - np.arccos(b[0] @ b[1])))
+    assert se3.rotation_error_deg(X2[:3, :3], X1[:3, :3] @ se3.rot(n, np.pi)) < 6 * inconsistency
+
+
+@pytest.mark.parametrize("method", sorted(set(handeye.solvers.names()) - {"shiu_ahmad", "andreff"}))
+def test_two_exact_half_turns_give_X_and_its_flip_whatever_the_kernel(method):
+    """Table I's law on exact data: the two candidates are X and X Rot(k_B1 x k_B2, pi) to rounding,
+    whatever the solver and BLAS kernel (the sign pattern a solver reaches first does not matter)."""
+    rng = seeded(11)
+    for _ in range(5):
+        X = se3.make(simulate.random_transform(rng)[:3, :3], np.zeros(3))
+        kb = rng.normal(size=(2, 3))
+        B = se3.make(se3.rot(kb, np.full(2, np.pi)), np.zeros(3))
+        A = X @ B @ se3.inv(X)
+        # the tan form may reach the candidate that is near 180 degrees itself, its documented
+        # restriction: it must raise then too (never answer)
+        with pytest.raises((AmbiguousSolutionError, SolverError) if method == "zhuang_roth_tan" else AmbiguousSolutionError) as info:
+            handeye.solve_axxb(A, B, method=method)
+        if not isinstance(info.value, AmbiguousSolutionError):
+            assert "180" in str(info.value)
+            continue
+        flip = X[:3, :3] @ se3.rot(np.cross(kb[0], kb[1]), np.pi)
+        errs = sorted(min(se3.rotation_error_deg(c[:3, :3], X[:3, :3]), se3.rotation_error_deg(c[:3, :3], flip))
+                      for c in info.value.candidates)
+        assert errs[-1] < 1e-9
+        assert se3.rotation_error_deg(info.value.candidates[0][:3, :3], info.value.candidates[1][:3, :3]) > 179.0
 
 
 def test_one_non_half_turn_motion_removes_the_ambiguity():

@@ -55,9 +55,11 @@ class DegenerateMotionError(HandEyeError):
 class AmbiguousSolutionError(HandEyeError):
     """The data admit more than one X exactly (or within noise).
 
-    Raised when every motion is a half-turn and the half-turn axes are coplanar: a rotation
-    matrix at 180 degrees does not carry the sign of its axis, and X' = X Rot(n, pi) fits as
-    well as X.  ``candidates`` holds the fitting solutions as 4x4 arrays.
+    Raised when the rotating motions are half-turns about axes that leave X's rotation open (two
+    coplanar half-turns, as in Zhuang & Roth's Table I): a rotation matrix at 180 degrees does
+    not carry the sign of its axis, so X' = X Rot(n, pi) fits the rotations as well as X, and the
+    translations do not tell the candidates apart within the noise the data show.
+    ``candidates`` holds the two best-fitting solutions as 4x4 arrays.
     """
 
     def __init__(self, message: str, candidates):

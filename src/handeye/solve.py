@@ -62,59 +62,143 @@ def _describe_rotation(T: np.ndarray) -> str:
     return f"angle {w:.5f} rad, axis {np.round(k, 4).tolist()}"
 
 
+#: With at most this many motions, products of pairs of their axes are candidates too.
+_PAIR_CANDIDATE_MOTIONS = 8
+
+
+def _half_turn_candidates(axes: np.ndarray, rotating: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate axes ``n`` (sensor side) of the rotations ``Q = Rot(n, pi)`` that may commute
+    with every sensor motion, ``(T, C, 3)``, and which of them are usable ``(T, C)``.
+
+    ``Q R_B Q^T = R_B`` needs ``Q k_B = +-k_B`` for a half-turn and ``Q k_B = k_B`` for any other
+    rotation: ``n`` parallel or perpendicular to every axis.  So ``n`` is one of the motion axes,
+    a normal of two of them (for a few motions), or the normal of their best-fitting plane.
+    """
+    T, M, _ = axes.shape
+    cands, ok = [axes], [rotating]
+    if M <= _PAIR_CANDIDATE_MOTIONS:
+        i, j = np.triu_indices(M, 1)
+        cr = se3.cross(axes[:, i], axes[:, j])
+        cands.append(cr)
+        ok.append(rotating[:, i] & rotating[:, j] & (np.linalg.norm(cr, axis=-1) > 0.2))
+    cands.append(np.linalg.svd(axes * rotating[..., None])[2][:, -1:, :])
+    ok.append(np.ones((T, 1), bool))
+    n = np.concatenate(cands, 1)
+    valid = np.concatenate(ok, 1)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    valid &= norm[..., 0] > 1e-9
+    n = np.where(valid[..., None], n / np.where(norm > 1e-9, norm, 1.0), [0.0, 0.0, 1.0])
+    return n, valid
+
+
 def _resolve_half_turns(m: motions.Motions, X: np.ndarray, *, strict: bool):
     """Detect (and where the data allow, resolve) the half-turn ambiguity, per problem.
 
-    When every motion is a half-turn and their axes are coplanar (always so for two motions),
-    a rotation matrix does not carry its axis sign and ``X' = X Rot(n, pi)``, ``n`` normal to
-    the sensor-side axis plane, satisfies the rotation equations as exactly as X (Zhuang & Roth
-    1991, Table I: their eq. (13) needs the signed axes, which the matrices do not carry).  The screw pitch
-    (translation along the axis, Shiu & Ahmad 1989, eq. (8)) may still tell them apart.  The
-    better-fitting candidate is returned if it fits clearly better (by a factor 3).  Otherwise
-    the data cannot decide: with ``strict`` :class:`AmbiguousSolutionError` is raised with both
-    candidates (naming the trial of a batch); without, the solver's X is kept.
+    A rotation matrix at 180 degrees does not carry the sign of its axis (Zhuang & Roth 1991,
+    Table I: their eq. (13) needs the signed axes, which the matrices do not carry).  So when
+    every rotating motion that is not a half-turn turns about one axis (or there is none),
+    ``X' = X Rot(n, pi)`` may satisfy every rotation equation as exactly as X: for two
+    half-turns (any coplanar set) with ``n`` normal to the sensor-side axis plane, for half-turns
+    about three perpendicular axes with ``n`` any of them (four solutions), for half-turns
+    perpendicular to one general motion with ``n`` its axis.  Motions that do not rotate (a
+    station repeated) carry no axis and are ignored.  Every candidate that fits the rotation
+    equations as well as X (within a factor 3: the noise the data show) is given the
+    quaternion signs it implies and solved again (eq. (13), :func:`~handeye.solvers.zhuang_roth.
+    rotation_from_quaternions`), so that each candidate is the least-squares solution for its
+    own signs and does not depend on which of them the solver happened to reach; its translation
+    follows by Shiu & Ahmad's least squares (1989, eq. (8)).  The translations (the screw pitch
+    and the lever arms) then tell the candidates apart: the best-fitting one is returned when
+    it fits clearly better than every other (by a factor 3).  Otherwise the data cannot decide:
+    with ``strict`` :class:`AmbiguousSolutionError` is raised with the two best candidates
+    (naming the trial of a batch); without, the best-fitting one is kept.
 
-    ``m``: scaled :class:`~handeye.motions.Motions` ``(M, ...)`` or ``(T, M, ...)`` (its angles and
-    sensor-side quaternions are read, not recomputed); ``X`` ``(4, 4)`` or ``(T, 4, 4)``.
-    Returns X (a copy where a candidate was swapped) and, per problem, ``None`` (not every
-    motion a half-turn), ``"kept"``, ``"flipped"`` or ``"ambiguous"``.
+    ``m``: scaled :class:`~handeye.motions.Motions` ``(M, ...)`` or ``(T, M, ...)``; for all
+    pairs of many stations its linear-size explicit subset is read.  ``X`` ``(4, 4)`` or
+    ``(T, 4, 4)``.  Returns X (a copy where a candidate was swapped) and, per problem, ``None``
+    (no half-turn ambiguity possible), ``"kept"``, ``"flipped"`` or ``"ambiguous"``.
     """
+    from .solvers._rotation import align_quaternions
+    from .solvers.zhuang_roth import rotation_from_quaternions
+
     single = X.ndim == 2
-    if m.all_pairs and m.n_stations > 4:
-        # five or more unit quaternions in R^4 cannot be pairwise within 10 degrees of orthogonal
-        # (Gershgorin: their Gram matrix would be non-singular), so some motion of all pairs is
-        # clearly not a half-turn
-        return X, (None if single else [None] * len(X))
-    A3, B3, X3 = (m.A[None], m.B[None], X[None]) if single else (m.A, m.B, X)
-    angle_a, qb = (m.angle_a[None], m.qb[None]) if single else (m.angle_a, m.qb)
-    hit = np.flatnonzero(angle_a.min(-1) >= np.pi - HALF_TURN_WINDOW)
-    status = [None] * len(X3)
+    status = [None] * (1 if single else len(X))
+    if m.all_pairs and m.n_stations is not None:
+        # a motion of stations i, j turns by 2 acos|q_i . q_j|: without a near-half-turn pair the
+        # N (N - 1) / 2 motions need not be formed
+        q = m.q_robot
+        gram = np.abs(q @ np.swapaxes(q, -1, -2))
+        if not (gram <= np.sin(HALF_TURN_WINDOW / 2)).any():
+            return X, (status[0] if single else status)
+        m = m.explicit()
+    angle = m.angle_a if not single else m.angle_a[None]
+    near = angle >= np.pi - HALF_TURN_WINDOW
+    if not near.any():
+        return X, (status[0] if single else status)
+    axis_a = m.axis_a if not single else m.axis_a[None]
+    general = (angle > HALF_TURN_WINDOW) & ~near
+    S = np.einsum("tm,tmi,tmj->tij", general.astype(float), axis_a, axis_a)
+    lam = np.linalg.eigvalsh(S)
+    # two general motions about clearly different axes fix X's rotation (Zhuang & Roth, Lemma 2)
+    pinned = lam[:, 1] > 0.03 * np.maximum(lam[:, 2], 1e-300)
+    hit = np.flatnonzero(near.any(-1) & ~pinned)
     if hit.size == 0:
         return X, (status[0] if single else status)
-    Ah, Bh, Xh = A3[hit], B3[hit], X3[hit]
-    kB = qb[hit][..., :3]
-    n = np.linalg.svd(kB)[2][..., -1, :]
-    R_alt = Xh[..., :3, :3] @ se3.rot(n, np.full(len(hit), np.pi))
-    X_alt = se3.make(R_alt, solve_translation(Ah, Bh, R_alt))
-    f, f_alt = _fit(Ah, Bh, Xh), _fit(Ah, Bh, X_alt)
+    A3, B3, X3 = (m.A[None], m.B[None], X[None]) if single else (m.A, m.B, X)
+    qa3, qb3 = (m.qa[None], m.qb[None]) if single else (m.qa, m.qb)
+    axis_b = m.axis_b[None] if single else m.axis_b
+    Ah, Bh, Xh, qa, qb = A3[hit], B3[hit], X3[hit], qa3[hit], qb3[hit]
+    rotating = angle[hit] > HALF_TURN_WINDOW
+    n, valid = _half_turn_candidates(axis_b[hit], rotating)
+    R0 = Xh[:, None, :3, :3]
+    R = np.concatenate([R0, R0 @ se3.rot(n, np.full(n.shape[:2], np.pi))], 1)         # (H, 1 + C, 3, 3)
+    valid = np.concatenate([np.ones((len(hit), 1), bool), valid], 1)
+    rr = np.sqrt(np.mean(_rotation_residuals(Ah[:, None], Bh[:, None], R) ** 2, -1))
+    rr = np.where(valid, rr, np.inf)
+    pool = valid & (rr <= 3.0 * rr.min(1, keepdims=True) + 1e-9)
+    t, c = np.nonzero(pool)
+    several = pool.sum(1) > 1
+    Rc = R[t, c]
+    # a candidate among others gets the signs it implies and is solved again for them
+    again = several[t]
+    if again.any():
+        qb_own = align_quaternions(qa[t[again]], qb[t[again]], Rc[again])
+        Rc[again] = rotation_from_quaternions(qa[t[again]], qb_own)
+    Xc = se3.make(Rc, solve_translation(Ah[t], Bh[t], Rc))
+    f = np.full(pool.shape, np.inf)
+    f[t, c] = _fit(Ah[t], Bh[t], Xc)
+    cand = np.full(pool.shape + (4, 4), np.nan)
+    cand[t, c] = Xc
+    best = np.argmin(f, 1)
+    rows = np.arange(len(hit))
+    f_best, X_best = f[rows, best], cand[rows, best]
+    # the runner-up: the best-fitting candidate that is a different solution (not the best one
+    # reached twice); candidates differ from each other by rotations of 2 x their axes' angle
+    dist = se3.rotation_angle(np.swapaxes(X_best[:, None, :3, :3], -1, -2) @ np.where(
+        pool[..., None, None], cand[..., :3, :3], np.eye(3)))
+    other = pool & (dist > 2 * HALF_TURN_WINDOW)
+    f_other = np.where(other, f, np.inf)
+    second = np.argmin(f_other, 1)
     tol = 1e-7
-    keep, flip = f_alt > 3.0 * f + tol, f > 3.0 * f_alt + tol
-    ambiguous = ~keep & ~flip
+    ambiguous = f_other[rows, second] <= 3.0 * f_best + tol
     if strict and ambiguous.any():
         k = int(np.argmax(ambiguous))
         where = "" if single else f"trial {int(hit[k])}: "
+        X1, X2 = X_best[k], cand[k, second[k]]
         raise AmbiguousSolutionError(
-            f"{where}every motion is a half-turn (180 deg) about coplanar axes, so the rotation matrices do not "
-            "fix the signs of the axes and two solutions fit equally well: "
-            f"X1 ({_describe_rotation(Xh[k])}, residual {f[k]:.3g}) and X2 ({_describe_rotation(X_alt[k])}, "
-            f"residual {f_alt[k]:.3g}). Add one motion whose rotation angle is clearly not 180 degrees (or give "
-            "the axes with their signs to handeye.solvers.zhuang_roth.rotation_from_axes).",
-            candidates=[Xh[k], X_alt[k]],
+            f"{where}the rotating motions are half-turns (180 deg) about axes that leave X's rotation "
+            f"open: a rotation matrix does not fix the sign of its axis, so {int(pool[k].sum())} solutions "
+            "satisfy the rotation equations, and the translations do not tell the best two apart: "
+            f"X1 ({_describe_rotation(X1)}, residual {f_best[k]:.3g}) and X2 ({_describe_rotation(X2)}, "
+            f"residual {f_other[k, second[k]]:.3g}). Add one motion whose rotation angle is clearly not 180 "
+            "degrees about another axis (or give the axes with their signs to "
+            "handeye.solvers.zhuang_roth.rotation_from_axes).",
+            candidates=[X1, X2],
         )
     out = X3.copy()
-    out[hit[flip]] = X_alt[flip]
+    moved = se3.rotation_angle(np.swapaxes(X_best[:, :3, :3], -1, -2) @ Xh[:, :3, :3]) > 2 * HALF_TURN_WINDOW
+    out[hit] = np.where(several[:, None, None], X_best, Xh)
     for j, i in enumerate(hit):
-        status[i] = "flipped" if flip[j] else "kept" if keep[j] else "ambiguous"
+        status[i] = "ambiguous" if ambiguous[j] else "flipped" if moved[j] else "kept"
     return (out[0], status[0]) if single else (out, status)
 
 

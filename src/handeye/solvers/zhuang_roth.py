@@ -104,35 +104,45 @@ def rotation(RA: np.ndarray, RB: np.ndarray, *, form: str = "homogeneous", quats
     and around 180 degrees are as good as any others.
     """
     qa, qb = consistent_quaternions(RA, RB, quats=quats)
-    a, b = qa[..., :3], qb[..., :3]
-    if form == "tan":
-        sa = np.linalg.norm(a, axis=-1, keepdims=True)
-        sb = np.linalg.norm(b, axis=-1, keepdims=True)
-        moving = (sa[..., 0] > 1e-12) & (sb[..., 0] > 1e-12)
-        k_A = np.where(moving[..., None], a / np.where(sa > 1e-12, sa, 1.0), 0.0)
-        k_B = np.where(moving[..., None], b / np.where(sb > 1e-12, sb, 1.0), 0.0)
-        try:
-            z, cond = _tan_form(k_A, k_B)
-        except DegenerateMotionError:
-            # Lemma 2 holds (checked by solve_axxb), so rank(G) < 3 means every k_A + k_B is
-            # parallel to k_X: X itself is a half-turn and z = tan(w/2) k_X is infinite.
-            raise SolverError(
-                "zhuang_roth_tan: G of eq. (20a) is rank-deficient although the motion axes are "
-                "not parallel: X's own rotation is (near) 180 degrees, where z = tan(w/2) k_X of "
-                "eq. (17) is infinite; use method='zhuang_roth' (the singularity-free form)") from None
-        # k_A + k_B = (I + R_X) k_B loses its component across k_X as cos(w/2) -> 0, so G's
-        # conditioning measures the nearness of w to pi from the axes alone (noise-robust,
-        # unlike |z| itself, which noise can pull back below any limit).
-        if (np.linalg.norm(z, axis=-1) > TAN_LIMIT).any() or (cond < 1.0 / TAN_LIMIT**2).any():
-            raise SolverError(
-                f"zhuang_roth_tan: G of eq. (20a) is ill-conditioned (|z| = tan(w/2) over {TAN_LIMIT:g} or "
-                f"eigenvalue ratio under {1 / TAN_LIMIT**2:g}): X's rotation is within about "
-                f"{180 - np.degrees(2 * np.arctan(TAN_LIMIT)):.2g} deg of 180 degrees (or the motion axes "
-                "are nearly parallel), where eq. (17) amplifies noise without bound; use "
-                "method='zhuang_roth' (the singularity-free form)")
-        return _rotation_from_z(z)
-    if form != "homogeneous":
+    if form == "homogeneous":
+        return rotation_from_quaternions(qa, qb)
+    if form != "tan":
         raise OptionError(f"form must be 'homogeneous' or 'tan', got {form!r}")
+    a, b = qa[..., :3], qb[..., :3]
+    sa = np.linalg.norm(a, axis=-1, keepdims=True)
+    sb = np.linalg.norm(b, axis=-1, keepdims=True)
+    moving = (sa[..., 0] > 1e-12) & (sb[..., 0] > 1e-12)
+    k_A = np.where(moving[..., None], a / np.where(sa > 1e-12, sa, 1.0), 0.0)
+    k_B = np.where(moving[..., None], b / np.where(sb > 1e-12, sb, 1.0), 0.0)
+    try:
+        z, cond = _tan_form(k_A, k_B)
+    except DegenerateMotionError:
+        # Lemma 2 holds (checked by solve_axxb), so rank(G) < 3 means every k_A + k_B is
+        # parallel to k_X: X itself is a half-turn and z = tan(w/2) k_X is infinite.
+        raise SolverError(
+            "zhuang_roth_tan: G of eq. (20a) is rank-deficient although the motion axes are "
+            "not parallel: X's own rotation is (near) 180 degrees, where z = tan(w/2) k_X of "
+            "eq. (17) is infinite; use method='zhuang_roth' (the singularity-free form)") from None
+    # k_A + k_B = (I + R_X) k_B loses its component across k_X as cos(w/2) -> 0, so G's
+    # conditioning measures the nearness of w to pi from the axes alone (noise-robust,
+    # unlike |z| itself, which noise can pull back below any limit).
+    if (np.linalg.norm(z, axis=-1) > TAN_LIMIT).any() or (cond < 1.0 / TAN_LIMIT**2).any():
+        raise SolverError(
+            f"zhuang_roth_tan: G of eq. (20a) is ill-conditioned (|z| = tan(w/2) over {TAN_LIMIT:g} or "
+            f"eigenvalue ratio under {1 / TAN_LIMIT**2:g}): X's rotation is within about "
+            f"{180 - np.degrees(2 * np.arctan(TAN_LIMIT)):.2g} deg of 180 degrees (or the motion axes "
+            "are nearly parallel), where eq. (17) amplifies noise without bound; use "
+            "method='zhuang_roth' (the singularity-free form)")
+    return _rotation_from_z(z)
+
+
+def rotation_from_quaternions(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
+    """R_X ``(..., 3, 3)`` from motion quaternions ``(..., M, 4)`` (scalar last) with their signs
+    as given: eq. (13), ``(b + a) x x = x0 (b - a)``, solved homogeneously for the unit
+    quaternion ``(x0, x)`` (the eigenvector of the smallest eigenvalue of the stacked normal
+    matrix).  :func:`rotation` chooses the signs first; the half-turn resolution of
+    :func:`handeye.solve_axxb` gives each candidate the signs it implies."""
+    a, b = qa[..., :3], qb[..., :3]
     # Rows of eq. (13) acting on q = (x0, x): [-(b - a) | Omega(a + b)] q = 0.
     # Their normal matrix sum_m C_m^T C_m is bilinear in v_m = (a_m, b_m): sum_kl Q_kl K_kl with the
     # 6 x 6 moment Q = sum_m v_m v_m^T (_row_basis), one BLAS product instead of the (M, 3, 4) rows
