@@ -25,7 +25,7 @@ import warnings
 
 import numpy as np
 
-from . import diagnostics, motions, se3
+from . import diagnostics, motions, se3, stats
 from .errors import (
     DegenerateMotionError,
     HandEyeError,
@@ -570,10 +570,8 @@ def _plausibility(diag, messages, fit, G, C, setup, noise, loss, estimate_scale,
         diag.implausible.append({"check": "units", "reason": m})
     rf = fit["rf"]
     if rf is not None and not rf.noise_estimated:
-        from scipy.special import chdtrc          # chi2.sf without importing scipy.stats
-
         dof = 6 * len(G) - rf.covariance_full.shape[0] + (len(fit["fixed"](12)) if fit.get("fixed") else 0)
-        p = float(chdtrc(dof, rf.cost))
+        p = float(stats.chi2.sf(rf.cost, dof))
         if p < GIVEN_NOISE_ALPHA:
             m = (f"the residuals are far beyond the given noise (chi-square {rf.cost:.4g} on {dof} degrees of freedom, "
                  f"p = {p:.2g}): the noise given is too small, or the data hold outliers or a convention mistake "

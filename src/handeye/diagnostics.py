@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import se3
+from . import se3, stats
 from .errors import DegenerateMotionError, NearDegenerateWarning
 from .motions import Motions, as_motions, robot_poses
 
@@ -330,10 +330,6 @@ def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.
         ``noise_explains_deg`` (what noise alone gives), ``noise_rot_deg`` (sigma), ``axis``
         (the common axis in the robot motion frame).
     """
-    # scipy.special's F distribution (fdtrc = f.sf, fdtri = f.ppf): the same numbers as
-    # scipy.stats.f without importing scipy.stats (0.3 s) and its per-call overhead
-    from scipy.special import fdtrc, fdtri
-
     n = len(robot_R)
     df, dres = 2 * n - 4, 3 * n - 6
     q_robot, q_sensor = (None, None) if quats is None else quats
@@ -350,8 +346,8 @@ def planarity_test(robot_R: np.ndarray, sensor_R: np.ndarray, rot_residuals: np.
         stat, p = (float("inf"), 0.0) if q > 0 else (0.0, 1.0)
     else:
         stat = q / s2
-        p = float(fdtrc(df, dres, stat / df))
-    thr = float(df * fdtri(df, dres, 1.0 - alpha))
+        p = float(stats.f.sf(stat / df, df, dres))
+    thr = float(df * stats.f.ppf(1.0 - alpha, df, dres))
     return {"determined": bool(p < alpha), "statistic": float(stat), "threshold": thr, "p_value": p,
             "dof": [df, dres], "off_axis_rms_deg": float(np.degrees(np.sqrt(q / n))),
             "noise_explains_deg": float(np.degrees(np.sqrt(s2 * df / n))),
@@ -386,10 +382,8 @@ def scale_check(factor: float, factor_std: float | None, *, how: str, dof: int |
     Student's t with ``dof`` degrees of freedom when the std rests on an estimated noise level);
     ``message`` then names the likely causes.
     """
-    from scipy.special import ndtri, stdtrit      # norm.ppf, t.ppf without scipy.stats
-
     finite_dof = dof is not None and np.isfinite(dof)
-    z = float(-stdtrit(max(float(dof), 1.0), SCALE_ALPHA / 2) if finite_dof else -ndtri(SCALE_ALPHA / 2))
+    z = stats.two_sided_z(1.0 - SCALE_ALPHA, max(float(dof), 1.0) if finite_dof else None)
     scale = 1.0 / factor
     std = None if factor_std is None else float(factor_std) / factor**2
     dev = scale - 1.0

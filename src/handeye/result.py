@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from . import stats
 from .diagnostics import MotionDiagnostics
 
 #: (parent, child) frames of X and Z per setup.  X = parent_T_child maps child coordinates
@@ -52,26 +53,15 @@ def norm_bound(cov3: np.ndarray, level: float = 0.95, dof: float | None = None):
     ``dof`` (the covariance's level estimated from residuals with that many degrees of freedom)
     the quantile is that of ``a nu F(nu, dof)``.  A stack ``(..., 3, 3)`` gives an array of bounds.
     """
-    from scipy.special import chdtri, fdtri      # chi2.ppf, f.ppf without scipy.stats' overhead
-
     c = np.asarray(cov3, float)
     lam = np.clip(np.linalg.eigvalsh(0.5 * (c + np.swapaxes(c, -1, -2))), 0.0, None)
     s1, s2 = lam.sum(-1), (lam**2).sum(-1)
     pos = s1 > 0
     a = np.where(pos, s2 / np.where(pos, s1, 1.0), 0.0)
     nu = np.where(pos, s1**2 / np.where(pos, s2, 1.0), 1.0)
-    q = chdtri(nu, 1.0 - level) if dof is None or not np.isfinite(dof) else nu * fdtri(nu, dof, level)
+    q = stats.chi2.isf(1.0 - level, nu) if dof is None or not np.isfinite(dof) else nu * stats.f.ppf(level, nu, dof)
     out = np.where(pos, np.sqrt(a * q), 0.0)
     return float(out) if c.ndim == 2 else out
-
-
-def _quantile_z(level: float, dof) -> float:
-    # norm.ppf and t.ppf through the functions scipy.stats calls: the same numbers without
-    # importing scipy.stats (0.3 s at the first summary of a process)
-    from scipy.special import ndtri, stdtrit
-
-    return float(ndtri(0.5 + level / 2) if dof is None or not np.isfinite(dof)
-                 else stdtrit(dof, 0.5 + level / 2))
 
 
 def uncertainty(T: np.ndarray, cov: np.ndarray, level: float = 0.95, dof=None) -> dict:
@@ -87,7 +77,7 @@ def uncertainty(T: np.ndarray, cov: np.ndarray, level: float = 0.95, dof=None) -
     dof_r, dof_t = (dof, dof) if dof is None or np.ndim(dof) == 0 else (dof[0], dof[1])
     dof_r = None if dof_r is None or not np.isfinite(dof_r) else float(dof_r)
     dof_t = None if dof_t is None or not np.isfinite(dof_t) else float(dof_t)
-    z_r, z_t = _quantile_z(level, dof_r), _quantile_z(level, dof_t)
+    z_r, z_t = stats.two_sided_z(level, dof_r), stats.two_sided_z(level, dof_t)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     t = T[:3, 3]
     return {

@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import motions, se3, solvers
+from .stats import chi2, f as fdist
 from .errors import DegenerateMotionError, HandEyeError
 from .se3 import nearest_rotation
 
@@ -81,7 +82,6 @@ def ransac(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setup: str =
     The sampling runs in a value-based station order (:func:`_sampling_order`), so the result
     does not depend on the order in which stations are listed.
     """
-    from scipy.stats import chi2
 
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float)
@@ -252,7 +252,6 @@ def station_test(base_T_gripper: np.ndarray, cam_T_target: np.ndarray, rf, inlie
     and the estimated shape of the noise model make these approximate.  A station is ``passed``
     if its p-value is at least ``1 - (1 - family_alpha)^(1/N)`` (Sidak over N stations).
     """
-    from scipy.stats import chi2, f as fdist
 
     from . import refinement as _refine
 
@@ -298,7 +297,6 @@ def select(fit_on, base_T_gripper: np.ndarray, cam_T_target: np.ndarray, *, setu
 
     Returns ``(fit, inliers, test, ok)``.
     """
-    from scipy.stats import chi2
 
     G = np.asarray(base_T_gripper, float)
     C = np.asarray(cam_T_target, float)

@@ -84,6 +84,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import se3
+from .stats import chi2, f as fdist
 from .motions import robot_poses
 from .errors import HandEyeError, UsageError
 
@@ -118,66 +119,7 @@ T_CAP = 1e9
 # ------------------------------------------------------------------------------ distributions
 
 
-def _on_open_support(x, ok, below, above, fn):
-    """scipy.stats' ``sf`` / ``cdf`` logic on ``(0, inf)``: ``below`` at ``x <= 0``, ``above`` at
-    ``x = inf``, nan for nan or invalid parameters, ``fn(x)`` inside."""
-    inside = (x > 0) & (x < np.inf)
-    with np.errstate(invalid="ignore"):
-        out = np.where(inside, fn(np.where(inside, x, 1.0)), np.where(x <= 0, below, above))
-    return np.where(ok & ~np.isnan(x), out, np.nan)[()]
-
-
-class _Chi2:
-    """``scipy.stats.chi2``'s ``sf``, ``isf``, ``pdf``, ``cdf`` without importing scipy.stats (0.3 s
-    at a process's first check) or its per-call overhead: the scipy.special functions it calls,
-    with its support and parameter checks (the same numbers: ``tests/test_validation_laws.py``)."""
-
-    @staticmethod
-    def sf(x, df):
-        from scipy.special import chdtrc
-
-        x, df = np.asarray(x, float), np.asarray(df, float)
-        return _on_open_support(x, df > 0, 1.0, 0.0, lambda v: chdtrc(df, v))
-
-    @staticmethod
-    def cdf(x, df):
-        from scipy.special import chdtr
-
-        x, df = np.asarray(x, float), np.asarray(df, float)
-        return _on_open_support(x, df > 0, 0.0, 1.0, lambda v: chdtr(df, v))
-
-    @staticmethod
-    def pdf(x, df):
-        from scipy.special import gammaln, xlogy
-
-        x, df = np.asarray(x, float), np.asarray(df, float)
-        xs = np.maximum(x, 0.0)
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            out = np.where(x < 0, 0.0, np.exp(xlogy(df / 2. - 1, xs) - xs / 2. - gammaln(df / 2.) - (np.log(2) * df) / 2.))
-        return np.where(df > 0, out, np.nan)[()]
-
-    @staticmethod
-    def isf(q, df):
-        from scipy.special import chdtri
-
-        q, df = np.asarray(q, float), np.asarray(df, float)
-        with np.errstate(invalid="ignore"):
-            out = np.where(q == 0, np.inf, np.where(q == 1, 0.0, chdtri(df, np.clip(q, 0.0, 1.0))))
-        return np.where((df > 0) & (q >= 0) & (q <= 1), out, np.nan)[()]
-
-
-class _F:
-    """``scipy.stats.f.sf`` without importing scipy.stats (as :class:`_Chi2`)."""
-
-    @staticmethod
-    def sf(x, dfn, dfd):
-        from scipy.special import fdtrc
-
-        x, dfn, dfd = np.asarray(x, float), np.asarray(dfn, float), np.asarray(dfd, float)
-        return _on_open_support(x, (dfn > 0) & (dfd > 0), 1.0, 0.0, lambda v: fdtrc(dfn, dfd, v))
-
-
-chi2, fdist = _Chi2(), _F()
+# chi2 and fdist (scipy.stats' F) come from handeye.stats, the one home of the distributions
 
 
 # ------------------------------------------------------------------------------ the model

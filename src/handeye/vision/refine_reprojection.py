@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import se3
+from ..stats import f as fdist
 from ..errors import HandEyeError
 from ..motions import robot_poses
 from .intrinsics import Intrinsics
@@ -646,7 +647,6 @@ def refine_reprojection(
     cov = 0.5 * (cov + cov.T)
 
     # 4. consistency: robot poses as given versus each image's own pose (nested F test)
-    from scipy.stats import f as fdist
 
     d1 = 6 * n - g
     F1 = ((ssr_exact - ssr_pnp) / d1) / s2_pnp if d1 > 0 and dof_pnp > 0 and s2_pnp > 0 else np.nan
@@ -734,7 +734,6 @@ def _leave_out_test(G, detections, keep, j, intr, X, Z, setup, pixel_sigma, n_te
     image needs, normalized by the other stations' robot error, its pixel noise and the
     uncertainty of their X and Z; ``chi^2_6`` scaled, tested as ``F(6, nu)`` with ``nu`` the
     robot components' redundancy, Bonferroni-corrected for ``n_tested`` stations."""
-    from scipy.stats import f as fdist
 
     try:
         sub = refine_reprojection(G[keep], [detections[k] for k in keep], intr, X, Z, setup=setup,
