@@ -165,6 +165,9 @@ def test_lazy_package_keeps_its_public_surface():
             "assert handeye.calibrate.__module__ == 'handeye.calibration' and callable(handeye.solve_axzb)\n"
             "assert handeye.se3.inv is not None and handeye.io.read_poses is not None\n"
             "assert set(handeye.__all__) <= set(dir(handeye))\n"
+            "assert not {'annotations', 'importlib', '_LAZY', 'calibration', 'cli'} & set(dir(handeye)), dir(handeye)\n"
+            "assert len(dir(handeye)) <= 32, dir(handeye)\n"
+            "assert handeye.reduced.fixed_directions is not None and handeye.stats.chi2 is not None\n"
             "from handeye import Calibration, HandEyeError, solvers\n"
             "assert 'zhuang_roth' in solvers.names()\n"
             "try:\n    handeye.nope\nexcept AttributeError:\n    pass\nelse:\n    raise SystemExit(1)\n")

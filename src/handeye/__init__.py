@@ -19,9 +19,7 @@ submodules (``handeye.se3``, ``handeye.io``, ...) are imported on first use.  Th
 ``handeye --help`` and other quick commands fast.
 """
 
-from __future__ import annotations
-
-import importlib
+import importlib as _importlib
 
 from .errors import (
     AmbiguousSolutionError,
@@ -45,10 +43,12 @@ _LAZY = {
     "Noise": "noise", "calibrate_rig": "rig", "RigCalibration": "rig", "Observations": "rig",
     "validate": "validation", "compare": "validation", "touch": "validation",
 }
-#: Submodules reachable as attributes of the package (``handeye.se3.inv``) without an import.
-_SUBMODULES = (
-    "calibration", "cli", "diagnostics", "doctor", "errors", "io", "motions", "noise", "plan", "refinement",
-    "report", "result", "rig", "robust", "se3", "simulate", "solve", "solvers", "study", "timesync", "validation", "vision",
+#: The documented submodules a user reaches as attributes (``handeye.se3.inv``): listed by ``dir``.
+_PUBLIC_SUBMODULES = ("io", "reduced", "se3", "simulate", "solvers", "vision")
+#: Every submodule is reachable as an attribute without an import; only the public ones are listed.
+_SUBMODULES = _PUBLIC_SUBMODULES + (
+    "allpairs", "calibration", "cli", "diagnostics", "doctor", "errors", "motions", "noise", "plan", "refinement",
+    "report", "result", "rig", "robust", "solve", "stats", "study", "timesync", "validation",
 )
 
 __all__ = [
@@ -61,9 +61,9 @@ __all__ = [
 
 def __getattr__(name: str):
     if name in _LAZY:
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        value = getattr(_importlib.import_module(f".{_LAZY[name]}", __name__), name)
     elif name in _SUBMODULES:
-        value = importlib.import_module(f".{name}", __name__)
+        value = _importlib.import_module(f".{name}", __name__)
     else:
         raise AttributeError(f"module 'handeye' has no attribute {name!r}")
     globals()[name] = value          # later accesses skip __getattr__
@@ -71,4 +71,6 @@ def __getattr__(name: str):
 
 
 def __dir__():
-    return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
+    """The API only: the public names, the documented submodules and ``__version__`` (not the
+    helpers of this module, nor every submodule, although all are reachable)."""
+    return sorted(set(__all__) | set(_PUBLIC_SUBMODULES) | {"__version__"})
