@@ -122,3 +122,72 @@ def test_the_library_does_not_import_the_command_line():
                        if not m.startswith("handeye.cli") and m != "handeye.__main__"
                        and any(d.startswith("handeye.cli") for d in deps))
     assert offenders == []
+
+
+#: The layers of docs/architecture.md, bottom to top; a unit may import only its own layer and
+#: those below.  The atomic writer is a foundation (every layer's outputs go through it).
+LAYERS = [
+    ("foundations", {"handeye.errors", "handeye.se3", "handeye.noise", "handeye.stats", "handeye._progress",
+                     "handeye.io.atomic"}),
+    ("motions", {"handeye.motions", "handeye.allpairs"}),
+    ("solvers", {"handeye.solvers"}),
+    ("solving", {"handeye.solve", "handeye.diagnostics", "handeye.reduced"}),
+    ("refinement", {"handeye.refinement"}),
+    ("calibrating", {"handeye.calibration", "handeye.robust", "handeye.result", "handeye.rig"}),
+    ("studies", {"handeye.study", "handeye.plan", "handeye.validation", "handeye.simulate", "handeye.doctor"}),
+    ("inputs and outputs", {"handeye.io", "handeye.timesync", "handeye.vision", "handeye.report"}),
+    ("command line", {"handeye.cli", "handeye.__main__", "handeye"}),
+]
+#: Upward imports still to be removed (issue 22): each entry must still exist (delete it when
+#: fixed); a new one fails.
+UPWARD_DEBTS = {
+    ("handeye.calibration", "handeye.validation"),   # calibrate's deferred leave-one-out
+    ("handeye.rig", "handeye.io.frames"),            # ROS frame-name check of the camera names
+}
+#: Modules over the 600-line rule still to be split (issue 22); a new one fails, a fixed one must
+#: leave the list.
+OVERSIZE_DEBTS = {"calibration.py", "diagnostics.py", "io/results.py", "rig.py", "simulate.py", "validation.py",
+                  "vision/refine_reprojection.py", "vision/targets.py"}
+MAX_LINES = 600
+
+
+def _layer_unit(mod: str) -> str:
+    return mod if mod == "handeye.io.atomic" else _unit(mod)
+
+
+def _upward_imports() -> tuple[set, set]:
+    """``(importer unit, imported module)`` pairs that run up the layers, and units in no layer."""
+    level = {u: i for i, (_, units) in enumerate(LAYERS) for u in units}
+    upward, unplaced = set(), set()
+    for mod, deps in _graph().items():
+        u = _layer_unit(mod)
+        for d in deps:
+            ud = _layer_unit(d)
+            if d == "handeye" or ud == u:      # `from . import x` names the package itself
+                continue
+            unplaced |= {x for x in (u, ud) if x not in level}
+            if u in level and ud in level and level[ud] > level[u]:
+                upward.add((u, d))
+    return upward, unplaced
+
+
+def test_imports_run_down_the_layers():
+    upward, unplaced = _upward_imports()
+    assert not unplaced, f"modules in no layer of docs/architecture.md: {sorted(unplaced)}"
+    covered = lambda e, debt: e[0] == debt[0] and (e[1] == debt[1] or e[1].startswith(debt[1] + "."))
+    new = sorted(e for e in upward if not any(covered(e, d) for d in UPWARD_DEBTS))
+    assert not new, f"imports up the layers: {new}"
+    fixed = {d for d in UPWARD_DEBTS if not any(covered(e, d) for e in upward)}
+    assert not fixed, f"fixed, remove from UPWARD_DEBTS: {sorted(fixed)}"
+
+
+def test_the_layer_rule_sees_an_upward_import():
+    upward, _ = _upward_imports()
+    assert ("handeye.calibration", "handeye.validation") in upward       # the rule is live
+
+
+def test_modules_keep_to_the_line_rule():
+    sizes = {str(p.relative_to(SRC)): len(p.read_text().splitlines()) for p in SRC.rglob("*.py")}
+    over = {name for name, n in sizes.items() if n > MAX_LINES}
+    assert not over - OVERSIZE_DEBTS, {name: sizes[name] for name in sorted(over - OVERSIZE_DEBTS)}
+    assert not OVERSIZE_DEBTS - over, f"now within {MAX_LINES} lines, remove from OVERSIZE_DEBTS: {sorted(OVERSIZE_DEBTS - over)}"

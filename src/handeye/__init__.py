@@ -39,7 +39,7 @@ __version__ = "0.1.0"
 #: Public names defined in a submodule, imported on first access.
 _LAZY = {
     "calibrate": "calibration", "solve_axxb": "solve", "solve_axzb": "solve",
-    "Calibration": "result", "SolveDiagnostics": "result", "sensitivity": "study", "refine": "refinement",
+    "Calibration": "result", "SolveDiagnostics": "solve", "sensitivity": "study", "refine": "refinement",
     "Noise": "noise", "calibrate_rig": "rig", "RigCalibration": "rig", "Observations": "rig",
     "validate": "validation", "compare": "validation", "touch": "validation",
 }

@@ -8,9 +8,12 @@ Calibrating from absolute poses (closed form -> refinement -> robust loop -> res
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from . import diagnostics, motions, se3, solvers
+from .diagnostics import MotionDiagnostics
 from .errors import (
     AmbiguousSolutionError,
     DegenerateMotionError,
@@ -259,7 +262,6 @@ def solve_axxb(A, B=None, *, method: str = DEFAULT_METHOD, check: bool = True, r
         warnings.warn(w, NearDegenerateWarning, stacklevel=2)
     if not return_diagnostics:
         return X
-    from .result import SolveDiagnostics
 
     A, B = np.asarray(A, float), np.asarray(B, float)
     rot = np.degrees(_rotation_residuals(A, B, X[..., :3, :3]))
@@ -397,7 +399,6 @@ def solve_axzb(A, B, *, method: str = AXZB_DEFAULT_METHOD, check: bool = True, r
     X, Z = _scaled(X, L), _scaled(Z, L)
     if not return_diagnostics:
         return X, Z
-    from .result import SolveDiagnostics
 
     AX, ZB = A @ X[..., None, :, :], Z[..., None, :, :] @ B
     rot = np.degrees(se3.rotation_angle(np.swapaxes(AX[..., :3, :3], -1, -2) @ ZB[..., :3, :3]))
@@ -405,3 +406,81 @@ def solve_axzb(A, B, *, method: str = AXZB_DEFAULT_METHOD, check: bool = True, r
     return X, Z, SolveDiagnostics(problem="AX = ZB", method=method, n=int(n), residual_rot_deg=rot,
                                   residual_trans_mm=trans, motions=diag,
                                   warnings=list(diag.warnings) if diag is not None else [])
+
+
+@dataclass
+class SolveDiagnostics:
+    """The quality of a closed-form solution, returned by :func:`handeye.solve_axxb` and
+    :func:`handeye.solve_axzb` with ``return_diagnostics=True`` (as ``Rotation.align_vectors``
+    returns its own quality).
+
+    Attributes
+    ----------
+    problem : {"AX = XB", "AX = ZB"}
+    method : str
+        The solver used.
+    n : int
+        Motions (AX = XB) or stations (AX = ZB) per problem.
+    residual_rot_deg : ndarray (n,) or (T, n)
+        AX = XB, per motion: the angle (deg) of ``R_A R_X R_B^T R_X^T``.  AX = ZB, per station:
+        the angle between ``A[i] X`` and ``Z B[i]``.
+    residual_trans_mm : ndarray (n,) or (T, n)
+        AX = XB, per motion: ``|(R_A - I) t_X - R_X t_B + t_A|`` (Shiu & Ahmad 1989, eq. (8)), in
+        the frame of A.  AX = ZB, per station: the distance between the translations of ``A[i] X``
+        and ``Z B[i]``, in the frame of Z.  Millimetres for inputs in metres.
+    motions : MotionDiagnostics or None
+        Uniqueness and observability (Zhuang & Roth 1991, Lemma 2) of the motions (for AX = ZB:
+        of the relative motions between stations) of a single problem solved with
+        ``check=True``; None for batches or ``check=False``.
+    half_turn : str or None (a list of them for a batch)
+        AX = XB only: ``None`` unless every motion is a half-turn; then ``"kept"`` or
+        ``"flipped"`` (the data chose between X and ``X Rot(n, pi)``) or ``"ambiguous"`` (only
+        with ``check=False``; with the check an AmbiguousSolutionError is raised).
+    warnings : list of str
+        The near-degeneracy warnings (also emitted as :class:`~handeye.errors.NearDegenerateWarning`).
+    """
+
+    problem: str
+    method: str
+    n: int
+    residual_rot_deg: np.ndarray
+    residual_trans_mm: np.ndarray
+    motions: MotionDiagnostics | None = None
+    half_turn: object = None
+    warnings: list = field(default_factory=list)
+
+    @property
+    def rms_rot_deg(self):
+        """RMS rotation residual (deg), per problem."""
+        return np.sqrt(np.mean(self.residual_rot_deg**2, axis=-1))
+
+    @property
+    def rms_trans_mm(self):
+        """RMS translation residual (mm), per problem."""
+        return np.sqrt(np.mean(self.residual_trans_mm**2, axis=-1))
+
+    def summary(self) -> str:
+        """A short readable summary: residuals (deg, mm), uniqueness, half-turns, warnings."""
+        rr, tt = np.atleast_1d(self.rms_rot_deg), np.atleast_1d(self.rms_trans_mm)
+        batch = np.ndim(self.residual_rot_deg) == 2
+        unit = "motions" if self.problem == "AX = XB" else "stations"
+        what = f"{len(rr)} problems of {self.n} {unit}" if batch else f"{self.n} {unit}"
+        span = (lambda v, d: f"{v.min():.{d}f}..{v.max():.{d}f}") if batch else (lambda v, d: f"{v[0]:.{d}f}")
+        per = "motion" if unit == "motions" else "station"
+        lines = [f"handeye: {self.problem} solved by {self.method}, {what}"]
+        if self.problem == "AX = ZB":
+            lines.append("  (eye-in-hand: A = base_T_gripper, B = inv(cam_T_target), X = gripper_T_cam, "
+                         "Z = base_T_target)")
+        lines.append(f"residuals per {per} (rms): rotation {span(rr, 4)} deg, translation {span(tt, 3)} mm; "
+                     "closed form, no covariance (handeye.calibrate on absolute poses gives X with an error bar)")
+        g = self.motions
+        if g is not None:
+            lines.append(f"motions: angles {g.angle_min_deg:.1f}..{g.angle_max_deg:.1f} deg, axis spread "
+                         f"{g.axis_spread_deg:.1f} deg (Zhuang & Roth 1991, Lemma 2 holds)")
+        halves = [h for h in (self.half_turn if isinstance(self.half_turn, list) else [self.half_turn]) if h]
+        if halves:
+            lines.append("every motion is a half-turn: " + ", ".join(
+                f"{k} {halves.count(k)}" for k in ("kept", "flipped", "ambiguous") if k in halves)
+                + " (flipped: X Rot(n, pi) fits the translations better and was returned)")
+        lines += [f"WARNING: {w}" for w in self.warnings]
+        return "\n".join(lines)

@@ -22,6 +22,6 @@ def robot_poses_csv(base_T_gripper) -> str:
 
 def write_robot_poses(path, base_T_gripper, *, protect=()) -> None:
     """Write :func:`robot_poses_csv` to ``path`` atomically (:func:`handeye.io.atomic_write`)."""
-    from ..io import atomic_write
+    from ..io.atomic import atomic_write
 
     atomic_write(path, robot_poses_csv(base_T_gripper), protect=protect)
