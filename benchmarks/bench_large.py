@@ -66,7 +66,7 @@ def timed(cmd: list, kernels: str | None = None) -> tuple[float, float, str, flo
 #: The stages of calibrate reported by --profile: (label, module file, function name).
 STAGES = [("calibrate (total)", "calibration.py", "calibrate"),
           ("reading both CSV files", "poses.py", "read_poses"),
-          ("pose validation (check_poses)", "se3.py", "check_poses"),
+          ("pose validation (check_poses)", "se3/__init__.py", "check_poses"),
           ("motions (motions.build)", "motions.py", "build"),
           ("closed form + Lemma 2 checks (_solve_axxb)", "solve.py", "_solve_axxb"),
           ("observability (sigma_min_G)", "diagnostics.py", "sigma_min_G"),

@@ -191,3 +191,18 @@ def test_modules_keep_to_the_line_rule():
     over = {name for name, n in sizes.items() if n > MAX_LINES}
     assert not over - OVERSIZE_DEBTS, {name: sizes[name] for name in sorted(over - OVERSIZE_DEBTS)}
     assert not OVERSIZE_DEBTS - over, f"now within {MAX_LINES} lines, remove from OVERSIZE_DEBTS: {sorted(OVERSIZE_DEBTS - over)}"
+
+
+def test_only_se3_converts_rotations():
+    """scipy's rotation stack is called from handeye.se3 alone (one converter per concept:
+    quaternions, rotation vectors, roll-pitch-yaw, Euler sequences, random rotations)."""
+    offenders = []
+    for path in sorted(SRC.rglob("*.py")):
+        if path.parent.name == "se3":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("scipy.spatial.transform"):
+                offenders.append(str(path.relative_to(SRC)))
+            if isinstance(node, ast.Import) and any(a.name.startswith("scipy.spatial.transform") for a in node.names):
+                offenders.append(str(path.relative_to(SRC)))
+    assert offenders == []

@@ -5,9 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from . import stats
+from . import se3, stats
 from .diagnostics import MotionDiagnostics
 from .solve import SolveDiagnostics  # noqa: F401  (defined by the solving layer; importable here too)
 
@@ -26,18 +25,14 @@ RPY_CONVENTION = "roll, pitch, yaw about fixed x, y, z: R = Rz(yaw) Ry(pitch) Rx
 def describe_pose(T: np.ndarray) -> dict:
     """Translation (m), quaternion (x, y, z, w), roll-pitch-yaw (deg, :data:`RPY_CONVENTION`) and
     axis-angle (deg) of a 4x4 transform."""
-    import warnings
-
-    r = Rotation.from_matrix(T[:3, :3])
-    rv = r.as_rotvec()
+    q = se3.quat_from_matrix(T[:3, :3])
+    rv = se3.rotvec_from_quat(q)
     angle = float(np.linalg.norm(rv))
     axis = (rv / angle) if angle > 0 else np.array([0.0, 0.0, 1.0])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")     # gimbal lock: the angles still reproduce R
-        rpy = r.as_euler("xyz", degrees=True)
+    rpy = np.degrees(se3.rpy_from_matrix(T[:3, :3]))
     return {
         "translation_m": [float(v) for v in T[:3, 3]],
-        "quaternion_xyzw": [float(v) for v in r.as_quat(canonical=True)],
+        "quaternion_xyzw": [float(v) for v in q],
         "rpy_deg": [float(v) for v in rpy],
         "rpy_convention": RPY_CONVENTION,
         "axis": [float(v) for v in axis],
@@ -212,12 +207,8 @@ SAMPLE_LAYOUT = "x, y, z, qx, qy, qz, qw (translation in metres, quaternion scal
 
 def samples_dict(base_T_gripper: np.ndarray, cam_T_target: np.ndarray) -> dict:
     """The stations a result was solved from, so that it can be reloaded and re-solved."""
-    def rows(T):
-        q = Rotation.from_matrix(T[:, :3, :3]).as_quat()
-        return np.column_stack([T[:, :3, 3], q]).tolist()      # Python floats, fast for many stations
-
-    return {"layout": SAMPLE_LAYOUT, "units": "m", "base_T_gripper": rows(base_T_gripper),
-            "cam_T_target": rows(cam_T_target)}
+    return {"layout": SAMPLE_LAYOUT, "units": "m", "base_T_gripper": se3.pose_rows(base_T_gripper).tolist(),
+            "cam_T_target": se3.pose_rows(cam_T_target).tolist()}
 
 
 class Deferred:

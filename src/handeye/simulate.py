@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from . import se3
 from .errors import HandEyeError
@@ -113,7 +112,7 @@ def stations(
         X = random_transform(rng, (10.0, 50.0), (0.02, 0.15)) if setup == "eye_in_hand" else \
             se3.make(se3.rot(rng.normal(size=3), rng.uniform(0, np.pi)), rng.uniform(-1.0, 1.0, 3))
     if Z is None:
-        Z = se3.make(Rotation.random(random_state=rng).as_matrix(), rng.uniform(-0.8, 0.8, 3)) \
+        Z = se3.make(se3.random_rotation(rng), rng.uniform(-0.8, 0.8, 3)) \
             if setup == "eye_in_hand" else random_transform(rng, (0.0, 40.0), (0.0, 0.1))
     # camera positions on the printed side of the board (target -z, OpenCV's convention)
     d = front_positions(rng, n, cone_deg=cone_deg, distance=distance)

@@ -39,11 +39,9 @@ import ast
 import json
 import re
 import shlex
-import warnings
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .. import se3
 from ..errors import HandEyeError, InputFileError, OptionError, PoseError
@@ -68,16 +66,7 @@ def format_from_path(path) -> str:
     return fmt
 
 
-def rpy_from_matrix(R) -> np.ndarray:
-    """URDF ``rpy`` (roll, pitch, yaw) with ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")     # gimbal lock: the angles still reproduce R
-        return Rotation.from_matrix(np.asarray(R, float)).as_euler("xyz")
-
-
-def matrix_from_rpy(rpy) -> np.ndarray:
-    """Inverse of :func:`rpy_from_matrix`."""
-    return Rotation.from_euler("xyz", np.asarray(rpy, float)).as_matrix()
+rpy_from_matrix, matrix_from_rpy = se3.rpy_from_matrix, se3.matrix_from_rpy     # URDF rpy (the one converter)
 
 
 def _pick(data: dict, which: str, parent: str | None, child: str | None, source: str):
@@ -158,7 +147,7 @@ def _header(prefix: str, data: dict, which: str, parent: str, child: str, role: 
 
 def _static_args(T, parent, child) -> list:
     t = T[:3, 3]
-    q = Rotation.from_matrix(T[:3, :3]).as_quat(canonical=True)
+    q = se3.quat_from_matrix(T[:3, :3])
     vals = dict(zip(("--x", "--y", "--z", "--qx", "--qy", "--qz", "--qw"), [*t, *q]))
     out = []
     for k, v in vals.items():
@@ -259,7 +248,7 @@ def export_text(data: dict, fmt: str, *, which: str = "X", parent: str | None = 
     def ystr(v):
         return json.dumps(str(v))          # a YAML double-quoted scalar, every character escaped
 
-    q = Rotation.from_matrix(R).as_quat(canonical=True)
+    q = se3.quat_from_matrix(R)
     return ("%YAML:1.0\n---\n" + _header("# ", data, which, p, c, role, "x, y, z, w (scalar last) in quaternion_xyzw")
             + f"parent_frame: {ystr(p)}\nchild_frame: {ystr(c)}\n"
             + f"direction: {ystr(f'{p}_T_{c}: p_{p} = T * p_{c}')}\nunits: \"m\"\n"

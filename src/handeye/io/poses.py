@@ -342,8 +342,6 @@ def _read_csv(path: Path, euler=None) -> tuple:
 
 def _rows_to_poses(a: np.ndarray, fmt: PoseFormat, names: list, path, lines) -> np.ndarray:
     """Poses ``(N, 4, 4)`` (file units) from a finite table in the columns of ``fmt``."""
-    from scipy.spatial.transform import Rotation
-
     def fail(k, msg):
         where = lines[k] if isinstance(lines[k], int) else None
         prefix = "" if where is not None else f"{lines[k]}: "
@@ -372,9 +370,9 @@ def _rows_to_poses(a: np.ndarray, fmt: PoseFormat, names: list, path, lines) -> 
         k, c = (int(v) for v in np.argwhere(big)[0])
         fail(k, f"column {names[3 + c]!r}: angle {ang[k, c]:g} {fmt.unit} is implausibly large (beyond {limit:g})")
     if fmt.rotation == "rotvec":
-        R = Rotation.from_rotvec(ang).as_matrix()
+        R = se3.exp_so3(ang)
     else:
-        R = Rotation.from_euler(fmt.euler, ang, degrees=fmt.unit == "deg").as_matrix()
+        R = se3.matrix_from_euler(fmt.euler, ang, degrees=fmt.unit == "deg")
     return se3.make(R, t)
 
 

@@ -43,9 +43,7 @@ POSE_LAYOUT = "x, y, z, qx, qy, qz, qw (translation in metres, quaternion scalar
 
 
 def _rows7(T: np.ndarray) -> list:
-    q = se3.quat_from_matrix(T[..., :3, :3])
-    q = np.where(q[..., 3:] < 0, -q, q)
-    return np.concatenate([T[..., :3, 3], q], -1).tolist()
+    return se3.pose_rows(T).tolist()
 
 
 def _pose_block(name, parent, child, T, cov, dof) -> dict:

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .. import se3
 from ..errors import InputFileError, PoseError
@@ -182,7 +181,7 @@ def read_visp(path, *, units: str | None = None, name: str = "poses") -> Traject
     if not isinstance(doc, dict) or "data" not in doc:
         raise InputFileError(path, "a ViSP pose-vector file needs a 'data:' key")
     data = _visp_rows(doc["data"], path)
-    T = se3.make(Rotation.from_rotvec(data[:, 3:]).as_matrix(), data[:, :3])
+    T = se3.make(se3.exp_so3(data[:, 3:]), data[:, :3])
     stamps = doc.get("stamps")
     if stamps is None:
         stamps = np.arange(len(data), dtype=float)
@@ -293,9 +292,7 @@ def write_tum(path, traj: Trajectory) -> None:
     """Write a trajectory as TUM text (seconds, metres, quaternion x y z w)."""
     from .atomic import atomic_write
 
-    q = se3.quat_from_matrix(traj.poses[:, :3, :3])
-    t = traj.poses[:, :3, 3]
-    rows = np.column_stack([traj.stamps, t, q])
+    rows = np.column_stack([traj.stamps, se3.pose_rows(traj.poses)])
     body = "\n".join(" ".join(repr(float(v)) for v in r) for r in rows)
     atomic_write(path, f"# {traj.name}: timestamp[s] tx ty tz[m] qx qy qz qw\n{body}\n")
 

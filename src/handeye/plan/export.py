@@ -11,12 +11,11 @@ def robot_poses_csv(base_T_gripper) -> str:
     """CSV text ``x,y,z,qx,qy,qz,qw`` of robot poses, with a header comment naming the frame,
     units and quaternion order (readable by :func:`handeye.io.read_poses`)."""
     G = se3.check_poses(base_T_gripper, "base_T_gripper")
-    q = se3.quat_from_matrix(G[:, :3, :3])
     lines = ["# handeye plan: robot poses base_T_gripper (pose of the gripper frame in the robot base frame), "
              "one station per row, in the order to visit",
              "# translation x, y, z in metres; quaternion qx, qy, qz, qw (scalar last, unit norm)",
              "x,y,z,qx,qy,qz,qw"]
-    lines += [",".join(f"{v:.9f}" for v in np.concatenate([t, qq])) for t, qq in zip(G[:, :3, 3], q)]
+    lines += [",".join(f"{v:.9f}" for v in row) for row in se3.pose_rows(G)]
     return "\n".join(lines) + "\n"
 
 

@@ -331,9 +331,7 @@ def _chosen_table(sec: dict) -> str:
 
 def _rpy(R: np.ndarray) -> np.ndarray:
     """Fixed-axis x, y, z angles (roll, pitch, yaw), radians, ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_euler("xyz")
+    return se3.rpy_from_matrix(R)
 
 
 def _evaluation(ev: dict) -> str:

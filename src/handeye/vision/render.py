@@ -211,9 +211,8 @@ def write_dataset(ds: ImageDataset, directory, *, prefix: str = "img") -> dict:
         for k, img in enumerate(ds.images):
             path = d / f"{prefix}_{k:03d}.png"
             images.add(path, png_bytes(img, path))
-    q = se3.quat_from_matrix(ds.base_T_gripper[:, :3, :3])
     rows = ["# base_T_gripper per image (sorted image order); metres; quaternion x, y, z, w", "x,y,z,qx,qy,qz,qw"]
-    rows += [",".join(f"{v:.10f}" for v in np.concatenate([T[:3, 3], qq])) for T, qq in zip(ds.base_T_gripper, q)]
+    rows += [",".join(f"{v:.10f}" for v in row) for row in se3.pose_rows(ds.base_T_gripper)]
     atomic_write(d / "robot.csv", "\n".join(rows) + "\n")
     write_intrinsics(ds.intrinsics, d / "intrinsics.yaml")
     truth = {"setup": ds.setup, "target": ds.target.spec, "units": "m",
