@@ -165,6 +165,18 @@ def _silence_stdout() -> None:
         pass
 
 
+def _interrupted(e: BaseException) -> bool:
+    """Whether ``e`` is, or was raised while handling, a KeyboardInterrupt (an extension that
+    returns "a result with an exception set" raises SystemError from the interrupt)."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
 def main(argv=None) -> int:
     """Entry point of the ``handeye`` command; returns the exit code.
 
@@ -205,6 +217,9 @@ def main(argv=None) -> int:
     except SystemExit:
         raise
     except Exception as e:  # noqa: BLE001 - the last line of defence
+        if _interrupted(e):             # a C extension turned Ctrl-C into another error
+            print("handeye: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if debug:
             import traceback
 

@@ -21,12 +21,21 @@ rounding).  On many stations the kernels avoid numpy's batched small-matrix prod
 
 numba is imported only when a kernel is first needed (never by ``import handeye``), and the
 kernels are compiled once and cached on disk (``cache=True``).
+
+An interrupt (Ctrl-C, SIGINT) that arrives while a kernel runs or compiles is held until the kernel
+returns, then raised as usual: numba is not interrupt-safe.  A ``KeyboardInterrupt`` raised inside
+numba's compiler is swallowed by its callbacks, and the compile then fails with "no compiled
+object yet" (a ``RuntimeError``), or a call returns "a result with an exception set" (a
+``SystemError``), or the interrupt is lost; held, it always reads as an interrupt.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
+import signal
+import threading
 
 import numpy as np
 
@@ -82,12 +91,50 @@ def use_numba(n: int) -> bool:
     return n >= NUMBA_MIN_STATIONS and numba_available()
 
 
+@contextlib.contextmanager
+def _interrupts_held():
+    """Hold SIGINT for the block and deliver it to the previous handler after it (main thread
+    only, where Python runs signal handlers; an ignored or default SIGINT is left alone)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if not callable(previous):
+        yield
+        return
+    held = []
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append(frame))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if held:
+            previous(signal.SIGINT, held[0])
+
+
+class _Held:
+    """The kernels module with every kernel called under :func:`_interrupts_held`."""
+
+    def __init__(self, module):
+        self._module = module
+
+    def __getattr__(self, name):
+        kernel = getattr(self._module, name)
+
+        def call(*args):
+            with _interrupts_held():
+                return kernel(*args)
+
+        return call
+
+
 def _k():
     global _mod
     if _mod is None:
-        from . import _numba_kernels
+        with _interrupts_held():
+            from . import _numba_kernels
 
-        _mod = _numba_kernels
+        _mod = _Held(_numba_kernels)
     return _mod
 
 

@@ -125,8 +125,21 @@ def image_paths(pattern) -> list:
 
 
 def read_gray(path) -> np.ndarray | None:
+    """The image file ``path`` in grey levels, or None when it cannot be read or decoded.
+
+    The bytes are read by Python and decoded by OpenCV (``cv2.imdecode``): ``cv2.imread`` takes
+    the name as UTF-8 and crashes the process (a segmentation fault) on a file name that is not
+    valid UTF-8 (``img\\xff.png``, which Python holds with surrogate escapes).
+    """
     cv2 = _cv2()
-    return cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    try:
+        with open(path, "rb") as f:
+            data = np.frombuffer(f.read(), dtype=np.uint8)
+    except (OSError, ValueError):
+        return None
+    if data.size == 0:
+        return None
+    return cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
 
 
 def process_images(images, target: Target, intrinsics: Intrinsics | None, *, names=None,
