@@ -19,6 +19,13 @@ import time
 from typing import Callable
 
 
+def stderr():
+    """The stream progress is drawn on: stderr below the command's escaping of control characters
+    (:class:`handeye.cli._flags.EscapedStream`), since its ``\\r`` and erase-line codes are the
+    display's own."""
+    return getattr(sys.stderr, "unescaped", sys.stderr)
+
+
 def wanted(progress: bool | None, large: bool = True) -> bool:
     """Whether to show progress: as asked, or (``None``) for large work on a terminal."""
     if progress is not None:
@@ -39,7 +46,7 @@ def bar(total: int, *, desc: str, unit: str, progress: bool | None = None, large
         from tqdm import tqdm
     except ImportError:
         return None
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)
+    return tqdm(total=total, desc=desc, unit=unit, file=stderr(), leave=False)
 
 
 def note(label: str, *, progress: bool | None = None, large: bool = True, overwrite: bool = False,
@@ -52,7 +59,7 @@ def note(label: str, *, progress: bool | None = None, large: bool = True, overwr
     def say(msg: str) -> None:
         text = f"{label}: [{time.perf_counter() - t0:6.1f} s] {msg}" if timed else f"{label}: {msg}"
         if overwrite:
-            print(f"\r{text}\033[K", end="" if msg != "done" else "\n", file=sys.stderr, flush=True)
+            print(f"\r{text}\033[K", end="" if msg != "done" else "\n", file=stderr(), flush=True)
         else:
             print(text, file=sys.stderr, flush=True)
 

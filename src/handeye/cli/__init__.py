@@ -18,7 +18,7 @@ import re
 import sys
 
 from ..errors import HandEyeError, UsageError
-from ._flags import cli_words
+from ._flags import EscapedStream, cli_words, terminal_text
 
 # Heavy modules (the solvers, SciPy's rotation stack, the readers) are imported inside the
 # functions that use them, and a command's module is imported only when that command is built,
@@ -180,6 +180,27 @@ def _interrupted(e: BaseException) -> bool:
 def main(argv=None) -> int:
     """Entry point of the ``handeye`` command; returns the exit code.
 
+    Everything the command prints (errors, warnings, summaries, argparse's messages) goes through
+    :class:`~handeye.cli._flags.EscapedStream`: control characters in names read from files
+    (ESC, BEL, CR in a bag's frame names) are printed as escapes, and errors and warnings stay
+    one line each.  See :func:`_main` for the exit codes.
+    """
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = (s if s is None or isinstance(s, EscapedStream) else EscapedStream(s) for s in streams)
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout, sys.stderr = streams
+
+
+def _line(text) -> str:
+    """One line of the command's own messages (an error, a warning): no newline from a name."""
+    return terminal_text(text, one_line=True)
+
+
+def _main(argv=None) -> int:
+    """The ``handeye`` command; returns the exit code.
+
     0 success; 1 bad data, a bad file or an impossible request (:class:`HandEyeError`, one line on
     stderr); 2 a wrong command line (argparse); 70 an internal error (a bug: one line asking for
     a report, the traceback with ``--debug``); 130 interrupted (Ctrl-C); 141 the output pipe was
@@ -196,10 +217,10 @@ def main(argv=None) -> int:
         sys.stdout.flush()              # a closed pipe shows here, not at interpreter exit
         return code
     except UsageError as e:             # conflicting or incomplete options, like argparse's own errors
-        print(f"handeye: error: {cli_words(e)}", file=sys.stderr)
+        print(f"handeye: error: {_line(cli_words(e))}", file=sys.stderr)
         return EXIT_USAGE
     except HandEyeError as e:
-        print(f"handeye: error: {cli_words(e)}", file=sys.stderr)
+        print(f"handeye: error: {_line(cli_words(e))}", file=sys.stderr)
         return EXIT_DATA
     except KeyboardInterrupt:
         print("handeye: interrupted", file=sys.stderr)
@@ -212,7 +233,7 @@ def main(argv=None) -> int:
         return EXIT_DATA
     except OSError as e:
         where = f"{e.filename}: " if e.filename else ""
-        print(f"handeye: error: {where}{e.strerror or e}", file=sys.stderr)
+        print(f"handeye: error: {_line(f'{where}{e.strerror or e}')}", file=sys.stderr)
         return EXIT_DATA
     except SystemExit:
         raise
@@ -224,12 +245,35 @@ def main(argv=None) -> int:
             import traceback
 
             traceback.print_exc()
-        msg = " ".join(str(e).split())[:300]
+        msg = _line(" ".join(str(e).split())[:300])
         print(f"handeye: internal error ({type(e).__name__}: {msg}). This is a bug in handeye: please report it "
               "with the command line and, if you can, the input files"
               + ("." if debug else "; run again with --debug for the traceback."), file=sys.stderr)
         return EXIT_INTERNAL
 
 
+def run() -> None:
+    """The ``handeye`` console script and ``python -m handeye``: ``sys.exit(main())``, except that
+    an interrupted run flushes its output and ends at once with ``os._exit(130)``.
+
+    Nothing is left to write then (every output was committed or not before :func:`main`
+    returned), and the interpreter's shutdown after an interrupt is not to be trusted: CPython
+    kills itself with SIGINT (not 130) once a KeyboardInterrupt has passed through an
+    extension's nested ``PyRun_*`` call, a flag it never clears, and native libraries (numba's
+    LLVM) may crash in their finalizers.
+    """
+    code = main()
+    if code == EXIT_INTERRUPTED:
+        import os
+
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

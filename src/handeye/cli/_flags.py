@@ -54,6 +54,52 @@ def _flag(m: re.Match) -> str:
     return flag if value is None else f"{flag} {value}"
 
 
-def cli_words(text) -> str:
-    """``text`` with the library's parameter names (``robust=True``) as the command's options."""
-    return _BARE_NOISE.sub(GIVEN_NOISE_FLAGS, _PARAMETER.sub(_flag, str(text)))
+def cli_words(text, *, one_line: bool = False) -> str:
+    """``text`` with the library's parameter names (``robust=True``) as the command's options;
+    ``one_line``: also escaped as one line (:func:`terminal_text`), for a warning or an error."""
+    words = _BARE_NOISE.sub(GIVEN_NOISE_FLAGS, _PARAMETER.sub(_flag, str(text)))
+    return terminal_text(words, one_line=True) if one_line else words
+
+
+# ---- the terminal: what the command prints ------------------------------------------------------
+
+#: Control characters (C0 but tab and newline, DEL, C1) and lone surrogates (the undecodable bytes
+#: of a non-UTF-8 file name): never sent raw to a terminal.  One-line messages escape tab and
+#: newline as well.
+_UNSAFE = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\ud800-\udfff]")
+_UNSAFE_LINE = re.compile("[\x00-\x1f\x7f-\x9f\ud800-\udfff]")
+_NAMED = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def _escape(m: re.Match) -> str:
+    c = m.group(0)
+    n = ord(c)
+    if c in _NAMED:
+        return _NAMED[c]
+    if 0xDC80 <= n <= 0xDCFF:           # a byte that is not UTF-8, held by surrogateescape
+        return f"\\x{n - 0xDC00:02x}"
+    return f"\\x{n:02x}" if n < 0x100 else f"\\u{n:04x}"
+
+
+def terminal_text(text, *, one_line: bool = False) -> str:
+    """``text`` as the command prints it: control characters as escapes (``ESC`` as ``\\x1b``,
+    ``BEL`` as ``\\x07``, ``CR`` as ``\\r``), a file name's undecodable bytes as ``\\xNN``;
+    ``one_line`` (errors, warnings) escapes newlines and tabs too, so a name read from a file
+    can neither drive the terminal nor forge a line of output."""
+    return (_UNSAFE_LINE if one_line else _UNSAFE).sub(_escape, str(text))
+
+
+class EscapedStream:
+    """A text stream that writes through :func:`terminal_text`: installed as ``sys.stdout`` and
+    ``sys.stderr`` by :func:`handeye.cli.main`, the one boundary where the command's text meets
+    the terminal.  ``unescaped`` is the stream below (for the progress display's own ``\\r``)."""
+
+    def __init__(self, stream):
+        self.unescaped = stream
+
+    def write(self, text) -> int:
+        self.unescaped.write(terminal_text(text))
+        return len(text)
+
+    def __getattr__(self, name):
+        return getattr(self.unescaped, name)

@@ -114,7 +114,7 @@ def _write_outputs(data: dict, args, tree=None, *, protect, source=None) -> list
         written = write_outputs(data, output=args.output, report=report, report_html=_report_html(data, report),
                                 exports=_gate_exports(data, args), protect=protect, source=source, tf_tree=tree)
     for w in caught:
-        print(f"handeye: warning: {cli_words(w.message)}", file=sys.stderr)
+        print(f"handeye: warning: {cli_words(w.message, one_line=True)}", file=sys.stderr)
     return written
 
 

@@ -62,8 +62,8 @@ def _run_export(args) -> int:
             from ..io.stations import tf_conflicts
 
             for m in tf_conflicts(data, tree):
-                print(f"handeye: warning: {cli_words(m)}", file=sys.stderr)
+                print(f"handeye: warning: {cli_words(m, one_line=True)}", file=sys.stderr)
     for w in caught:
-        print(f"handeye: warning: {cli_words(w.message)}", file=sys.stderr)
+        print(f"handeye: warning: {cli_words(w.message, one_line=True)}", file=sys.stderr)
     print(f"written: {args.output} ({fmt}, {args.which})")
     return 0

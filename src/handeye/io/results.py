@@ -24,8 +24,36 @@ def check_not_input(path, protect=()) -> None:
     Outputs(protect=protect).check_again(Path(path))
 
 
+def file_text(text: str) -> str:
+    """``text`` as a UTF-8 file can hold it: a file name that is not valid UTF-8 (which Python holds
+    with its undecodable bytes as surrogate escapes, ``img_005\\udcff.png``) is written with those
+    bytes as ``\\xNN`` (``img_005\\xff.png``, as ``ls -b`` shows it); any other text is unchanged.
+    Read back, it is that text: every command reads the file, and the escape names the file."""
+    try:
+        text.encode("utf-8")
+        return text
+    except UnicodeEncodeError:
+        try:
+            return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+        except UnicodeEncodeError:      # a surrogate that is no escaped byte (from a JSON \\ud800)
+            return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def text_values(obj):
+    """``obj`` (a result dict) with :func:`file_text` applied to every string in it (keys too)."""
+    if isinstance(obj, str):
+        return file_text(obj)
+    if isinstance(obj, dict):
+        return {text_values(k): text_values(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [text_values(v) for v in obj] if any(isinstance(v, (str, dict, list, tuple)) for v in obj) else obj
+    return obj
+
+
 def dump(data: dict, path) -> str:
-    """Serialize a result dict as JSON (``.json``) or YAML (anything else)."""
+    """Serialize a result dict as JSON (``.json``) or YAML (anything else); strings as
+    :func:`file_text` (a non-UTF-8 file name's bytes as ``\\xNN``)."""
+    data = text_values(data)
     if Path(path).suffix.lower() == ".json":
         return json.dumps(data, indent=2) + "\n"
     from ._yaml import dump as yaml_dump
@@ -47,7 +75,7 @@ def result_dict(result, *, inputs: dict | None = None, extra: dict | None = None
     data = result.to_dict()
     if inputs:
         data["inputs"] = {k: str(v) for k, v in inputs.items()}
-    data.update(extra or {})
+    data = text_values({**data, **(extra or {})})      # a non-UTF-8 file name as \xNN (file_text)
     names = data.get("frame_names") or {}
     if names:
         from .frames import check_frame_name

@@ -32,7 +32,8 @@ from .atomic import Outputs
 from .exports import (_launch_file, _launch_node, _matrix_rows, _static_args, _text, _urdf_joint, _xml,
                       _xml_head, format_from_path)
 from .poses import load_structured
-from .results import _Bad, _frame, _int, _map, _matrix, _need, _num, _nums, _pose, _str, _uncertainty, check_not_input, dump
+from .results import (_Bad, _frame, _int, _map, _matrix, _need, _num, _nums, _pose, _str, _uncertainty, check_not_input,
+                      dump, text_values)
 
 #: Export formats of a rig result (every camera's X in one file).
 RIG_FORMATS = ("yaml", "json", "ros2-static", "launch", "urdf", "matrix")
@@ -116,7 +117,7 @@ def rig_result_dict(result, *, inputs: dict | None = None) -> dict:
         row[:3] = [int(v) for v in row[:3]]
     if inputs:
         data["inputs"] = {str(k): str(v) for k, v in inputs.items()}
-    return data
+    return text_values(data)            # a non-UTF-8 file name as \xNN (results.file_text)
 
 
 def _plain(d: dict) -> dict:

@@ -48,7 +48,9 @@ def _progress(total: int, enabled: bool | None, work: int, desc: str):
         from tqdm import tqdm
     except ImportError:
         return None
-    return tqdm(total=total, desc=desc, unit="trial", leave=False)
+    from .._progress import stderr
+
+    return tqdm(total=total, desc=desc, unit="trial", file=stderr(), leave=False)
 
 
 def solve_batch(G: np.ndarray, C: np.ndarray, pairs: np.ndarray, *, setup: str, method: str,
