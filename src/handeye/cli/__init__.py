@@ -257,10 +257,12 @@ def run() -> None:
     an interrupted run flushes its output and ends at once with ``os._exit(130)``.
 
     Nothing is left to write then (every output was committed or not before :func:`main`
-    returned), and the interpreter's shutdown after an interrupt is not to be trusted: CPython
-    kills itself with SIGINT (not 130) once a KeyboardInterrupt has passed through an
-    extension's nested ``PyRun_*`` call, a flag it never clears, and native libraries (numba's
-    LLVM) may crash in their finalizers.
+    returned), and the interpreter's shutdown after an interrupt is not to be trusted: with a
+    plain ``sys.exit(130)``, 2 of 20 interrupts in the first second (while the extension modules
+    import) still ended the process by SIGINT after "handeye: interrupted" was printed (CPython
+    does so when it has recorded an unhandled KeyboardInterrupt, a flag an extension's nested
+    ``PyRun_*`` call can set and nothing clears), and native libraries (numba's LLVM) may crash
+    in their finalizers.
     """
     code = main()
     if code == EXIT_INTERRUPTED:
