@@ -210,6 +210,34 @@ def test_ctrl_c_during_the_renames_restores_every_previous_file(tmp_path, monkey
     assert a.read_text() == "old a\n" and b.read_text() == "old b\n" and _hidden(tmp_path) == []
 
 
+def test_sigint_during_the_renames_restores_every_previous_file(tmp_path, monkeypatch):
+    """A real SIGINT arriving between two renames: held until the renames are done (none is
+    half recorded), then every previous file is put back and the interrupt raised."""
+    a, b = tmp_path / "a.yaml", tmp_path / "b.html"
+    a.write_text("old a\n")
+    real, calls = os.replace, []
+
+    def replace(src, dst):
+        real(src, dst)
+        calls.append(dst)
+        if len(calls) == 1:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+
+    monkeypatch.setattr(os, "replace", replace)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        out = Outputs()
+        out.add(a, "new a\n")
+        out.add(b, "new b\n")
+        with pytest.raises(KeyboardInterrupt):
+            out.commit()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert len(calls) >= 2                      # the second rename ran: the interrupt was held
+    assert a.read_text() == "old a\n" and not b.exists() and _hidden(tmp_path) == []
+
+
 # ---- 2. outputs that are not plain files --------------------------------------------------------
 
 def test_symlinked_outputs_are_written_through(files, capsys):
@@ -415,13 +443,13 @@ def test_non_utf8_image_file_name_does_not_crash(tmp_path):
 
 def test_interrupts_are_held_across_a_kernel(monkeypatch):
     """The mechanism: SIGINT inside a kernel call is delivered when the call returns."""
-    from handeye.refinement import _kernels
+    from handeye._signals import interrupts_held
 
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         reached = []
         with pytest.raises(KeyboardInterrupt):
-            with _kernels._interrupts_held():
+            with interrupts_held():
                 os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(0.05)
                 reached.append(True)     # not interrupted inside the block

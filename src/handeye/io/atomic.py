@@ -13,8 +13,9 @@ The commit of a set of files is all-or-nothing:
 * every destination is checked before the first rename (its directory is not append-only or
   immutable, an existing file is not immutable or append-only, nor another user's file in a
   sticky directory such as ``/tmp``), and the previous file of every destination is kept (a
-  hard link, else a copy) until the last rename succeeded; a rename that still fails, or an
-  interrupt (Ctrl-C) during the renames, puts every previous file back (and removes the new ones);
+  hard link, else a copy) until the last rename succeeded; a rename that still fails puts every
+  previous file back (and removes the new ones).  Ctrl-C is held during the renames (so that
+  none is half recorded) and then puts the previous files back too;
 * the renames hold an advisory lock (``flock``) on each destination directory, so two commands
   writing the same outputs at once leave the whole set of one of them, never a mix.
 
@@ -38,6 +39,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .._signals import interrupts_held
 from ..errors import InputFileError
 
 try:                                    # advisory locks and file attributes: POSIX (Linux) only
@@ -216,7 +218,7 @@ class _Target:
                     (sys.stdout if n == 1 else sys.stderr).flush()
                 self.fd = os.dup(n)
             else:
-                self.fd = os.open(self.path, os.O_WRONLY | os.O_NOCTTY | getattr(os, "O_CLOEXEC", 0))
+                self.fd = os.open(self.path, os.O_WRONLY | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0))
         except OSError as e:
             raise InputFileError(self.path, _reason(e)) from None
 
@@ -340,7 +342,8 @@ class Outputs:
             for t in targets:
                 if t.stream:
                     t.open_stream()
-            with _Locks(t.dest.parent if str(t.dest.parent) else Path(".") for t in files):
+            with _Locks(t.dest.parent if str(t.dest.parent) else Path(".") for t in files), \
+                    interrupts_held() as held:
                 try:
                     for t in files:
                         t.keep_previous()
@@ -353,6 +356,9 @@ class Outputs:
                     for t in targets:
                         if t.stream:
                             t.write_stream()
+                    if held:                # Ctrl-C during the renames: the previous files stay
+                        held.clear()
+                        raise KeyboardInterrupt
                 except BaseException:
                     self._roll_back(files)
                     raise

@@ -31,14 +31,12 @@ object yet" (a ``RuntimeError``), or a call returns "a result with an exception 
 
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 import os
-import signal
-import threading
 
 import numpy as np
 
+from .._signals import interrupts_held
 from ..errors import OptionError
 
 #: Stations from which ``HANDEYE_KERNELS=auto`` uses the numba kernels (where they pay back numba's
@@ -91,29 +89,8 @@ def use_numba(n: int) -> bool:
     return n >= NUMBA_MIN_STATIONS and numba_available()
 
 
-@contextlib.contextmanager
-def _interrupts_held():
-    """Hold SIGINT for the block and deliver it to the previous handler after it (main thread
-    only, where Python runs signal handlers; an ignored or default SIGINT is left alone)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.getsignal(signal.SIGINT)
-    if not callable(previous):
-        yield
-        return
-    held = []
-    signal.signal(signal.SIGINT, lambda signum, frame: held.append(frame))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        if held:
-            previous(signal.SIGINT, held[0])
-
-
 class _Held:
-    """The kernels module with every kernel called under :func:`_interrupts_held`."""
+    """The kernels module with every kernel called with SIGINT held (:func:`handeye._signals.interrupts_held`)."""
 
     def __init__(self, module):
         self._module = module
@@ -122,7 +99,7 @@ class _Held:
         kernel = getattr(self._module, name)
 
         def call(*args):
-            with _interrupts_held():
+            with interrupts_held():
                 return kernel(*args)
 
         return call
@@ -131,7 +108,7 @@ class _Held:
 def _k():
     global _mod
     if _mod is None:
-        with _interrupts_held():
+        with interrupts_held():
             from . import _numba_kernels
 
         _mod = _Held(_numba_kernels)
