@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -39,14 +40,23 @@ def file_text(text: str) -> str:
             return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
+_NUMBERS = frozenset({int, float, bool, type(None)})
+
+
 def text_values(obj):
-    """``obj`` (a result dict) with :func:`file_text` applied to every string in it (keys too)."""
+    """``obj`` (a result dict) with :func:`file_text` applied to every string in it (keys too).
+
+    Lists of numbers, and lists of such lists (the per-station arrays), are passed over by their
+    element types (a C-level scan), so a million stations cost tens of milliseconds."""
     if isinstance(obj, str):
         return file_text(obj)
     if isinstance(obj, dict):
         return {text_values(k): text_values(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [text_values(v) for v in obj] if any(isinstance(v, (str, dict, list, tuple)) for v in obj) else obj
+        kinds = set(map(type, obj))
+        if kinds <= _NUMBERS or (kinds <= {list, tuple} and set(map(type, chain.from_iterable(obj))) <= _NUMBERS):
+            return obj
+        return [text_values(v) for v in obj]
     return obj
 
 
