@@ -439,6 +439,18 @@ def test_non_utf8_image_file_name_does_not_crash(tmp_path):
     assert names[3].endswith("img_003\\xff\\xfe.png") and all(im["accepted"] for im in data["images"]), names
 
 
+def test_the_writer_writes_a_non_utf8_name_as_escaped_utf8(tmp_path):
+    """The one writer's safety net: text holding a non-UTF-8 file name (surrogate escapes) is
+    written as UTF-8 with the name's bytes as \\xNN, never refused halfway or written as raw bytes."""
+    name = os.fsdecode(b"img_005\xff\xfe.png")
+    out = Outputs()
+    out.add(tmp_path / "a.txt", f"source: {name}\n")
+    out.add(tmp_path / "b.txt", "plain\n")
+    out.commit()
+    assert (tmp_path / "a.txt").read_bytes() == b"source: img_005\\xff\\xfe.png\n"
+    assert (tmp_path / "b.txt").read_text() == "plain\n"
+
+
 # ---- 5. Ctrl-C ----------------------------------------------------------------------------------
 
 def test_interrupts_are_held_across_a_kernel(monkeypatch):
@@ -571,3 +583,4 @@ def test_bag_frame_names_reach_the_terminal_escaped(tmp_path, capsys):
     assert main(argv + ["--robot-frames", "base_link:nowhere"]) == 1
     err = _one_line(capsys.readouterr().err)
     assert "nowhere" in err and not any(c in err for c in "\x1b\x07"), repr(err)
+

@@ -8,6 +8,9 @@ names the user's path (never the hidden temporary file), and a replaced file kee
 :func:`atomic_write` is the one-file form.  Nothing is ever written over a path in ``protect``
 (the command's input files).
 
+Text is written as UTF-8, a non-UTF-8 file name in it with its undecodable bytes as ``\\xNN``
+(:func:`file_text`).
+
 The commit of a set of files is all-or-nothing:
 
 * every destination is checked before the first rename (its directory is not append-only or
@@ -62,6 +65,21 @@ def _same_file(a, b) -> bool:
         return os.path.samefile(a, b)
     except OSError:
         return False
+
+
+def file_text(text: str) -> str:
+    """``text`` as a UTF-8 file can hold it: a file name that is not valid UTF-8 (which Python holds
+    with its undecodable bytes as surrogate escapes, ``img_005\\udcff.png``) is written with those
+    bytes as ``\\xNN`` (``img_005\\xff.png``, as ``ls -b`` shows it); any other text is unchanged.
+    Read back, it is that text: every command reads the file, and the escape names the file."""
+    try:
+        text.encode("utf-8")
+        return text
+    except UnicodeEncodeError:
+        try:
+            return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+        except UnicodeEncodeError:      # a surrogate that is no escaped byte (from a JSON \\ud800)
+            return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 def _reason(e: OSError) -> str:
@@ -119,7 +137,12 @@ class _Target:
 
     def data(self) -> bytes:
         c = self.content
-        return c.encode("utf-8") if isinstance(c, str) else bytes(c)
+        if not isinstance(c, str):
+            return bytes(c)
+        try:
+            return c.encode("utf-8")
+        except UnicodeEncodeError:      # a non-UTF-8 file name in the text
+            return file_text(c).encode("utf-8")
 
     def resolve(self) -> None:
         """Decide between rename (a regular file, or a new one) and write-through (a stream)."""

@@ -16,28 +16,13 @@ import numpy as np
 
 from .. import se3
 from ..errors import InputFileError, PoseError
-from .atomic import Outputs, atomic_write  # noqa: F401  (atomic_write: public re-export)
+from .atomic import Outputs, atomic_write, file_text  # noqa: F401  (atomic_write: public re-export)
 from .poses import load_structured
 
 
 def check_not_input(path, protect=()) -> None:
     """Raise if ``path`` is one of the input files in ``protect``."""
     Outputs(protect=protect).check_again(Path(path))
-
-
-def file_text(text: str) -> str:
-    """``text`` as a UTF-8 file can hold it: a file name that is not valid UTF-8 (which Python holds
-    with its undecodable bytes as surrogate escapes, ``img_005\\udcff.png``) is written with those
-    bytes as ``\\xNN`` (``img_005\\xff.png``, as ``ls -b`` shows it); any other text is unchanged.
-    Read back, it is that text: every command reads the file, and the escape names the file."""
-    try:
-        text.encode("utf-8")
-        return text
-    except UnicodeEncodeError:
-        try:
-            return text.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
-        except UnicodeEncodeError:      # a surrogate that is no escaped byte (from a JSON \\ud800)
-            return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 _NUMBERS = frozenset({int, float, bool, type(None)})
