@@ -270,7 +270,14 @@ class _Locks:
             except OSError:             # a directory one may write but not read: no lock to take
                 continue
             self.fds.append(fd)
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError:             # a file system without flock on directories (some NFS)
+                self.fds.pop()
+                os.close(fd)
+            except BaseException:       # Ctrl-C while waiting for another command's commit
+                self.__exit__()
+                raise
         return self
 
     def __exit__(self, *exc):
