@@ -26,7 +26,7 @@ An interrupt (Ctrl-C, SIGINT) that arrives while a kernel runs or compiles is he
 returns, then raised as usual: numba is not interrupt-safe.  A ``KeyboardInterrupt`` raised inside
 numba's compiler is swallowed by its callbacks, and the compile then fails with "no compiled
 object yet" (a ``RuntimeError``), or a call returns "a result with an exception set" (a
-``SystemError``), or the interrupt is lost; held, it always reads as an interrupt.
+``SystemError``), or (as issue 24 reports) the interrupt is lost; held, it always reads as one.
 """
 
 from __future__ import annotations
