@@ -584,3 +584,18 @@ def test_bag_frame_names_reach_the_terminal_escaped(tmp_path, capsys):
     err = _one_line(capsys.readouterr().err)
     assert "nowhere" in err and not any(c in err for c in "\x1b\x07"), repr(err)
 
+
+
+def test_the_progress_display_keeps_its_own_control_codes(monkeypatch):
+    """The escaping boundary is for text; the progress line's own ``\\r`` and erase-line code are
+    drawn below it."""
+    import io
+
+    from handeye import _progress
+    from handeye.cli._flags import EscapedStream
+
+    raw = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", EscapedStream(raw))
+    _progress.note("handeye", progress=True, overwrite=True)("step one")
+    print("name \x1b[2J", file=sys.stderr)
+    assert raw.getvalue() == "\rhandeye: step one\x1b[K" + "name \\x1b[2J\n"
