@@ -522,6 +522,7 @@ def test_ctrl_c_at_10000_stations_exits_130_and_keeps_the_outputs(tmp_path, kern
     out = tmp_path / "out.yaml"
     out.write_text("previous result\n")
     env = {**ENV, "HANDEYE_KERNELS": kernels}
+    judged = 0
     for delay in (0.4, 1.2, 2.5):
         p = subprocess.Popen([sys.executable, "-m", "handeye", "calibrate", "--robot", str(robot), "--sensor",
                               str(sensor), "--setup", "eye-in-hand", "-q", "-o", str(out)], env=env,
@@ -536,6 +537,8 @@ def test_ctrl_c_at_10000_stations_exits_130_and_keeps_the_outputs(tmp_path, kern
         assert p.returncode == 130, (delay, p.returncode, err)
         assert err == "handeye: interrupted\n", err
         assert out.read_text() == "previous result\n" and _hidden(tmp_path) == []
+        judged += 1
+    assert judged >= 1          # the imports alone outlast the first delay
 
 
 # ---- 6. the terminal ----------------------------------------------------------------------------
