@@ -455,7 +455,7 @@ def test_the_writer_writes_a_non_utf8_name_as_escaped_utf8(tmp_path):
 
 def test_interrupts_are_held_across_a_kernel(monkeypatch):
     """The mechanism: SIGINT inside a kernel call is delivered when the call returns."""
-    from handeye._signals import interrupts_held
+    from handeye.errors import interrupts_held
 
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:

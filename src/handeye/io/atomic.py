@@ -42,8 +42,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .._signals import interrupts_held
-from ..errors import InputFileError
+from ..errors import InputFileError, interrupts_held
 
 try:                                    # advisory locks and file attributes: POSIX (Linux) only
     import fcntl

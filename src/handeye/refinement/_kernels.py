@@ -36,8 +36,7 @@ import os
 
 import numpy as np
 
-from .._signals import interrupts_held
-from ..errors import OptionError
+from ..errors import OptionError, interrupts_held
 
 #: Stations from which ``HANDEYE_KERNELS=auto`` uses the numba kernels (where they pay back numba's
 #: import; measured in ``benchmarks/bench_large.py``).
@@ -90,7 +89,7 @@ def use_numba(n: int) -> bool:
 
 
 class _Held:
-    """The kernels module with every kernel called with SIGINT held (:func:`handeye._signals.interrupts_held`)."""
+    """The kernels module with every kernel called with SIGINT held (:func:`handeye.errors.interrupts_held`)."""
 
     def __init__(self, module):
         self._module = module
