@@ -18,7 +18,7 @@ import re
 import sys
 
 from ..errors import HandEyeError, UsageError
-from ._flags import cli_words
+from ._flags import EscapedStream, cli_words, terminal_text
 
 # Heavy modules (the solvers, SciPy's rotation stack, the readers) are imported inside the
 # functions that use them, and a command's module is imported only when that command is built,
@@ -165,8 +165,41 @@ def _silence_stdout() -> None:
         pass
 
 
+def _interrupted(e: BaseException) -> bool:
+    """Whether ``e`` is, or was raised while handling, a KeyboardInterrupt (an extension that
+    returns "a result with an exception set" raises SystemError from the interrupt)."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
 def main(argv=None) -> int:
     """Entry point of the ``handeye`` command; returns the exit code.
+
+    Everything the command prints (errors, warnings, summaries, argparse's messages) goes through
+    :class:`~handeye.cli._flags.EscapedStream`: control characters in names read from files
+    (ESC, BEL, CR in a bag's frame names) are printed as escapes, and errors and warnings stay
+    one line each.  See :func:`_main` for the exit codes.
+    """
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = (s if s is None or isinstance(s, EscapedStream) else EscapedStream(s) for s in streams)
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout, sys.stderr = streams
+
+
+def _line(text) -> str:
+    """One line of the command's own messages (an error, a warning): no newline from a name."""
+    return terminal_text(text, one_line=True)
+
+
+def _main(argv=None) -> int:
+    """The ``handeye`` command; returns the exit code.
 
     0 success; 1 bad data, a bad file or an impossible request (:class:`HandEyeError`, one line on
     stderr); 2 a wrong command line (argparse); 70 an internal error (a bug: one line asking for
@@ -184,10 +217,10 @@ def main(argv=None) -> int:
         sys.stdout.flush()              # a closed pipe shows here, not at interpreter exit
         return code
     except UsageError as e:             # conflicting or incomplete options, like argparse's own errors
-        print(f"handeye: error: {cli_words(e)}", file=sys.stderr)
+        print(f"handeye: error: {_line(cli_words(e))}", file=sys.stderr)
         return EXIT_USAGE
     except HandEyeError as e:
-        print(f"handeye: error: {cli_words(e)}", file=sys.stderr)
+        print(f"handeye: error: {_line(cli_words(e))}", file=sys.stderr)
         return EXIT_DATA
     except KeyboardInterrupt:
         print("handeye: interrupted", file=sys.stderr)
@@ -200,21 +233,49 @@ def main(argv=None) -> int:
         return EXIT_DATA
     except OSError as e:
         where = f"{e.filename}: " if e.filename else ""
-        print(f"handeye: error: {where}{e.strerror or e}", file=sys.stderr)
+        print(f"handeye: error: {_line(f'{where}{e.strerror or e}')}", file=sys.stderr)
         return EXIT_DATA
     except SystemExit:
         raise
     except Exception as e:  # noqa: BLE001 - the last line of defence
+        if _interrupted(e):             # a C extension turned Ctrl-C into another error
+            print("handeye: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if debug:
             import traceback
 
             traceback.print_exc()
-        msg = " ".join(str(e).split())[:300]
+        msg = _line(" ".join(str(e).split())[:300])
         print(f"handeye: internal error ({type(e).__name__}: {msg}). This is a bug in handeye: please report it "
               "with the command line and, if you can, the input files"
               + ("." if debug else "; run again with --debug for the traceback."), file=sys.stderr)
         return EXIT_INTERNAL
 
 
+def run() -> None:
+    """The ``handeye`` console script and ``python -m handeye``: ``sys.exit(main())``, except that
+    an interrupted run flushes its output and ends at once with ``os._exit(130)``.
+
+    Nothing is left to write then (every output was committed or not before :func:`main`
+    returned), and the interpreter's shutdown after an interrupt is not to be trusted: with a
+    plain ``sys.exit(130)``, 2 of 20 interrupts in the first second (while the extension modules
+    import) still ended the process by SIGINT after "handeye: interrupted" was printed (CPython
+    does so when it has recorded an unhandled KeyboardInterrupt, a flag an extension's nested
+    ``PyRun_*`` call can set and nothing clears), and native libraries (numba's LLVM) may crash
+    in their finalizers.
+    """
+    code = main()
+    if code == EXIT_INTERRUPTED:
+        import os
+
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

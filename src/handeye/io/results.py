@@ -9,13 +9,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from itertools import chain
 from pathlib import Path
 
 import numpy as np
 
 from .. import se3
 from ..errors import InputFileError, PoseError
-from .atomic import Outputs, atomic_write  # noqa: F401  (atomic_write: public re-export)
+from .atomic import Outputs, atomic_write, file_text  # noqa: F401  (atomic_write: public re-export)
 from .poses import load_structured
 
 
@@ -24,8 +25,30 @@ def check_not_input(path, protect=()) -> None:
     Outputs(protect=protect).check_again(Path(path))
 
 
+_NUMBERS = frozenset({int, float, bool, type(None)})
+
+
+def text_values(obj):
+    """``obj`` (a result dict) with :func:`file_text` applied to every string in it (keys too).
+
+    Lists of numbers, and lists of such lists (the per-station arrays), are passed over by their
+    element types (a C-level scan), so a million stations cost tens of milliseconds."""
+    if isinstance(obj, str):
+        return file_text(obj)
+    if isinstance(obj, dict):
+        return {text_values(k): text_values(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        kinds = set(map(type, obj))
+        if kinds <= _NUMBERS or (kinds <= {list, tuple} and set(map(type, chain.from_iterable(obj))) <= _NUMBERS):
+            return obj
+        return [text_values(v) for v in obj]
+    return obj
+
+
 def dump(data: dict, path) -> str:
-    """Serialize a result dict as JSON (``.json``) or YAML (anything else)."""
+    """Serialize a result dict as JSON (``.json``) or YAML (anything else); strings as
+    :func:`file_text` (a non-UTF-8 file name's bytes as ``\\xNN``)."""
+    data = text_values(data)
     if Path(path).suffix.lower() == ".json":
         return json.dumps(data, indent=2) + "\n"
     from ._yaml import dump as yaml_dump
@@ -47,7 +70,7 @@ def result_dict(result, *, inputs: dict | None = None, extra: dict | None = None
     data = result.to_dict()
     if inputs:
         data["inputs"] = {k: str(v) for k, v in inputs.items()}
-    data.update(extra or {})
+    data = text_values({**data, **(extra or {})})      # a non-UTF-8 file name as \xNN (file_text)
     names = data.get("frame_names") or {}
     if names:
         from .frames import check_frame_name

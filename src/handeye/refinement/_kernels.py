@@ -21,6 +21,12 @@ rounding).  On many stations the kernels avoid numpy's batched small-matrix prod
 
 numba is imported only when a kernel is first needed (never by ``import handeye``), and the
 kernels are compiled once and cached on disk (``cache=True``).
+
+An interrupt (Ctrl-C, SIGINT) that arrives while a kernel runs or compiles is held until the kernel
+returns, then raised as usual: numba is not interrupt-safe.  A ``KeyboardInterrupt`` raised inside
+numba's compiler is swallowed by its callbacks, and the compile then fails with "no compiled
+object yet" (a ``RuntimeError``), or a call returns "a result with an exception set" (a
+``SystemError``), or (as issue 24 reports) the interrupt is lost; held, it always reads as one.
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import os
 
 import numpy as np
 
-from ..errors import OptionError
+from ..errors import OptionError, interrupts_held
 
 #: Stations from which ``HANDEYE_KERNELS=auto`` uses the numba kernels (where they pay back numba's
 #: import; measured in ``benchmarks/bench_large.py``).
@@ -82,12 +88,29 @@ def use_numba(n: int) -> bool:
     return n >= NUMBA_MIN_STATIONS and numba_available()
 
 
+class _Held:
+    """The kernels module with every kernel called with SIGINT held (:func:`handeye.errors.interrupts_held`)."""
+
+    def __init__(self, module):
+        self._module = module
+
+    def __getattr__(self, name):
+        kernel = getattr(self._module, name)
+
+        def call(*args):
+            with interrupts_held():
+                return kernel(*args)
+
+        return call
+
+
 def _k():
     global _mod
     if _mod is None:
-        from . import _numba_kernels
+        with interrupts_held():
+            from . import _numba_kernels
 
-        _mod = _numba_kernels
+        _mod = _Held(_numba_kernels)
     return _mod
 
 
