@@ -514,6 +514,21 @@ def test_an_error_raised_from_an_interrupt_exits_130(monkeypatch, capsys):
     assert capsys.readouterr().err == "handeye: interrupted\n"
 
 
+def _wait_until_importing(p, timeout=30.0):
+    """Until the child runs handeye's own code (numpy's extension is mapped: handeye.cli imports it,
+    inside ``handeye.__main__.entry``); an interrupt before that, while the interpreter itself
+    starts, is the interpreter's (a loaded machine stretches that to tenths of a second)."""
+    maps = Path(f"/proc/{p.pid}/maps")
+    t0 = time.monotonic()
+    while maps.exists() and time.monotonic() - t0 < timeout and p.poll() is None:
+        try:
+            if "_multiarray_umath" in maps.read_text():
+                return
+        except OSError:
+            return
+        time.sleep(0.005)
+
+
 @pytest.mark.parametrize("kernels", ["numba", "numpy"])
 def test_ctrl_c_at_10000_stations_exits_130_and_keeps_the_outputs(tmp_path, kernels):
     if kernels == "numba":
@@ -528,6 +543,7 @@ def test_ctrl_c_at_10000_stations_exits_130_and_keeps_the_outputs(tmp_path, kern
                               str(sensor), "--setup", "eye-in-hand", "-q", "-o", str(out)], env=env,
                              stderr=subprocess.PIPE, text=True,
                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        _wait_until_importing(p)
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         err = p.communicate(timeout=120)[1]
