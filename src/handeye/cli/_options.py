@@ -165,7 +165,7 @@ def _add_camera_frame(g) -> None:
 
 
 def _add_outputs(p) -> None:
-    from ..io.exports import FORMATS
+    from ..io import FORMATS
 
     p.add_argument("--report", metavar="FILE", help="write a self-contained HTML report")
     p.add_argument("--export", action="append", default=[], metavar="[FORMAT:]FILE",

@@ -13,7 +13,7 @@ from ._outputs import _camera_frame, _implausible
 
 
 def _add_export(e) -> None:
-    from ..io.exports import FORMATS
+    from ..io import FORMATS
 
     e.add_argument("result", help="result file (.yaml/.json)")
     e.add_argument("--output", "-o", required=True, metavar="FILE")

@@ -51,7 +51,8 @@ from .atomic import atomic_write
 from .frames import check_frame_name, frames_of, named_roles, with_camera_frame
 from .results import dump
 
-FORMATS = ("yaml", "json", "ros2-static", "launch", "urdf", "xacro", "matrix", "opencv", "easy_handeye")
+from . import FORMATS  # noqa: E402,F401  (defined in the package: listing the formats imports nothing)
+
 _SUFFIX = {".json": "json", ".yaml": "yaml", ".yml": "yaml", ".sh": "ros2-static", ".py": "launch",
            ".urdf": "urdf", ".xacro": "xacro", ".txt": "matrix"}
 

@@ -22,15 +22,24 @@ ambiguity; determinant) are made by :func:`handeye.solve_axxb`, not by the solve
 
 from __future__ import annotations
 
+import importlib
 from typing import Callable
-
-import numpy as np
 
 from ._registry import Registry
 
-Solver = Callable[[np.ndarray, np.ndarray], np.ndarray]
+Solver = Callable[["np.ndarray", "np.ndarray"], "np.ndarray"]
+
+#: The bundled solvers: name -> the module of this package that registers it.  The modules are
+#: imported on first use (:meth:`Registry.get`), so that listing the names imports nothing
+#: (``handeye calibrate --help``); ``tests/test_solver_registry_lazy.py`` checks the index.
+BUILTIN_AXXB = {"andreff": "andreff", "chou_kamel": "chou_kamel", "daniilidis": "daniilidis", "horaud": "horaud",
+                "park_martin": "park_martin", "shiu_ahmad": "shiu_ahmad", "tsai_lenz": "tsai_lenz",
+                "zhuang_roth": "zhuang_roth", "zhuang_roth_tan": "zhuang_roth"}
+BUILTIN_AXZB = {"shah": "robot_world", "zhuang_roth_sudhakar": "robot_world", "li": "robot_world"}
 #: The registries by problem: ``"axxb"`` (A X = X B) and ``"axzb"`` (A X = Z B).
-REGISTRIES = {"axxb": Registry("AX = XB"), "axzb": Registry("AX = ZB")}
+REGISTRIES = {"axxb": Registry("AX = XB", BUILTIN_AXXB), "axzb": Registry("AX = ZB", BUILTIN_AXZB)}
+#: The solver modules, reachable as attributes (``handeye.solvers.zhuang_roth``) once asked for.
+_MODULES = sorted(set(BUILTIN_AXXB.values()) | set(BUILTIN_AXZB.values()) | {"translation", "_rotation"})
 
 
 def _registry(kind: str) -> Registry:
@@ -58,14 +67,7 @@ def names(kind: str = "axxb") -> list[str]:
     return _registry(kind).names()
 
 
-from . import (
-    andreff,  # noqa: E402,F401
-    chou_kamel,  # noqa: E402,F401
-    daniilidis,  # noqa: E402,F401
-    horaud,  # noqa: E402,F401
-    park_martin,  # noqa: E402,F401
-    robot_world,  # noqa: E402,F401  (the AX = ZB solvers)
-    shiu_ahmad,  # noqa: E402,F401
-    tsai_lenz,  # noqa: E402,F401
-    zhuang_roth,  # noqa: E402,F401  (registers on import)
-)
+def __getattr__(name: str):
+    if name in _MODULES:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'handeye.solvers' has no attribute {name!r}")
