@@ -215,17 +215,22 @@ def _add_touch(p) -> None:
     p.add_argument("--robot", dest="robot_pose", action="append", default=[], metavar="x,y,z,qx,qy,qz,qw",
                    help="eye-in-hand: the robot pose base_T_gripper when the camera measured the point")
     p.add_argument("--camera-sigma", metavar="S or SX,SY,SZ",
-                   help="the camera's measurement noise of the point (1-sigma, camera frame x,y,z)")
-    p.add_argument("--robot-sigma", metavar="S or SX,SY,SZ", help="the touch's own positioning noise (1-sigma, base frame)")
+                   help="the camera's measurement noise of the point (1-sigma, camera frame x,y,z), each with its "
+                        "unit: 0.5mm,0.5mm,1.5mm (m, cm, mm, um)")
+    p.add_argument("--robot-sigma", metavar="S or SX,SY,SZ",
+                   help="the touch's own positioning noise (1-sigma, base frame), with its unit: 0.2mm")
     p.add_argument("--units", choices=["m", "mm"], default="m",
-                   help="units of every point, depth, sigma and pose translation given here (default m)")
+                   help="units of every point, depth and pose translation given here (default m); sigmas carry "
+                        "their own unit")
     _add_given_noise(p)
     _add_common_output(p)
     p.set_defaults(func=_run_touch)
 
 
 def _run_touch(args) -> int:
-    from ._options import _floats, _pose_arg
+    import sys
+
+    from ._options import _floats, _lengths, _pose_arg
     from ..validation import camera_point_from_pixel, touch
 
     level = _level(args)
@@ -273,15 +278,20 @@ def _run_touch(args) -> int:
     def sigma(text, flag):
         if text is None:
             return None
-        s = numbers(text, flag, (1, 3))
+        s, bare = _lengths(text, flag, (1, 3), bare_units=args.units)
         if any(v < 0 for v in s):
             raise HandEyeError(f"{flag}: sigmas must not be negative")
+        if bare:                    # deprecated: a bare sigma took --units, so 0.5 with --units m was 500 mm
+            print(f"handeye: warning: {flag} {text} has no unit: read in --units {args.units} as "
+                  f"{', '.join(f'{1e3 * v:g}' for v in s)} mm; give the unit with each value (e.g. "
+                  f"{','.join(f'{1e3 * v:g}mm' for v in s)}); bare sigmas are deprecated", file=sys.stderr)
         return s
 
     cs, rs = sigma(args.camera_sigma, "--camera-sigma"), sigma(args.robot_sigma, "--robot-sigma")
     t = touch(cal, robot_point, pc, base_T_gripper=G, camera_point_cov=cs, robot_point_cov=rs, tcp=tcp,
               touch_pose=touch_pose, noise=_given_noise(args), level=level)
-    data = {"handeye_touch": 1, "result": str(args.result), **t.to_dict()}
+    sigmas = {f"{k}_sigma_mm": [1e3 * v for v in x] for k, x in (("camera", cs), ("robot", rs)) if x is not None}
+    data = {"handeye_touch": 1, "result": str(args.result), **sigmas, **t.to_dict()}
     _write(args, data, [args.result, args.intrinsics])
     if args.quiet:
         print(f"touch test: {'consistent' if t.consistent else 'NOT consistent'}")
