@@ -46,6 +46,7 @@ COMMANDS = {
     "compare": ("did the camera move? compare two results against both their uncertainties", "validation:_add_compare"),
     "touch": ("touch test: a point touched by the tool tip vs the same point seen by the camera", "validation:_add_touch"),
     "methods": ("list the registered solvers", "methods:_add_methods"),
+    "completion": ("print a shell completion script (bash, zsh or fish)", "completion:_add_completion"),
 }
 
 
@@ -53,6 +54,34 @@ def _builder(spec: str):
     """The builder function named by a ``COMMANDS`` entry ``"module:function"``."""
     module, _, function = spec.partition(":")
     return getattr(importlib.import_module(f"{__name__}.{module}"), function)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a short error: the one error line and a hint (``did you mean --robot?``, the
+    command's ``--help``) instead of the usage, which buries the error under two dozen lines."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n{self.prog}: {_hint(self, message)}\n")
+
+
+def _hint(parser: argparse.ArgumentParser, message: str) -> str:
+    """``did you mean --robot?`` for a mistyped option or choice (difflib), then where the help is."""
+    import difflib
+
+    guess = None
+    m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+    if m:
+        choices = [c.strip().strip("'") for c in m.group(2).split(",")]
+        guess = next(iter(difflib.get_close_matches(m.group(1), choices, n=1, cutoff=0.5)), None)
+    elif message.startswith("unrecognized arguments: "):
+        options = [o for o in parser._option_string_actions if o.startswith("--")]
+        for word in message.split()[2:]:
+            if word.startswith("-"):
+                guess = next(iter(difflib.get_close_matches(word.split("=")[0], options, n=1, cutoff=0.6)), None)
+                if guess:
+                    break
+    see = f"see '{parser.prog} --help'"
+    return f"did you mean {guess}? {see}" if guess else see
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -64,7 +93,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """
     from .. import __version__
 
-    parser = argparse.ArgumentParser(prog="handeye", description="Robot hand-eye calibration.")
+    parser = Parser(prog="handeye", description="Robot hand-eye calibration.")
     parser.add_argument("--version", action="version", version=f"handeye {__version__}")
     parser.add_argument("--debug", action="store_true",
                         help="print the traceback of an internal error (may be given anywhere on the line)")
@@ -145,7 +174,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     args, extras = parser.parse_known_args(argv)
     if extras:
         commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        commands.choices.get(getattr(args, "command", None), parser).error(_unrecognized(argv, extras))
+        sub = commands.choices.get(getattr(args, "command", None), parser)
+        actions = next((a for a in sub._actions if isinstance(a, argparse._SubParsersAction)), None)
+        if actions is not None and getattr(args, "plan_command", None) in actions.choices:
+            sub = actions.choices[args.plan_command]        # plan evaluate|choose|next
+        sub.error(_unrecognized(argv, extras))
     return args
 
 
@@ -180,7 +213,20 @@ def main(argv=None) -> int:
         argv = [a for k, a in enumerate(argv) if not (a == "--debug" and k < cut)]
     try:
         args = parse_args(argv)
-        code = args.func(args)
+        dashes = [flag for flag in ("output", "report") if getattr(args, flag, None) == "-"]
+        if len(dashes) > 1:
+            raise UsageError("-o - and --report - both ask for stdout: write one of them to a file")
+        if not dashes:
+            code = args.func(args)
+        else:                           # -o -: the document alone on stdout, printed once the command succeeded
+            import contextlib
+
+            from . import _outputs
+
+            _outputs.STDOUT_DOCUMENTS.clear()
+            with contextlib.redirect_stdout(sys.stderr):
+                code = args.func(args)
+            sys.stdout.write("".join(_outputs.STDOUT_DOCUMENTS))
         sys.stdout.flush()              # a closed pipe shows here, not at interpreter exit
         return code
     except UsageError as e:             # conflicting or incomplete options, like argparse's own errors

@@ -176,6 +176,10 @@ def _add_outputs(p) -> None:
                         f"{EXIT_IMPLAUSIBLE})")
 
 
+def _add_quiet(p, what: str = "print nothing but errors") -> None:
+    p.add_argument("--quiet", "-q", action="store_true", help=what)
+
+
 def _add_noise_args(p) -> None:
     g = p.add_argument_group("noise model (one sigma, or three per-axis sigmas x,y,z)")
     g.add_argument("--robot-rot", default="0.02", metavar="DEG", help="robot rotation sigma, deg, gripper frame (default 0.02)")

@@ -11,6 +11,24 @@ from . import EXIT_IMPLAUSIBLE
 from ._flags import cli_words
 
 
+#: ``-o -``: the value of an output option that means "print it on stdout".
+STDOUT = "-"
+#: The documents a command prints on stdout for ``-o -`` (JSON, or a plan's CSV), queued by the
+#: writers below and printed by :func:`handeye.cli.main` once the command has finished; its other
+#: output goes to stderr meanwhile, so that stdout holds the document alone.
+STDOUT_DOCUMENTS: list = []
+
+
+def _to_stdout(text: str) -> None:
+    STDOUT_DOCUMENTS.append(text)
+
+
+def _json(data: dict) -> str:
+    from ..io.results import dump
+
+    return dump(data, "stdout.json")
+
+
 def _implausible(data: dict) -> list:
     """The failed plausibility checks of a result dict (``diagnostics.implausible``)."""
     diag = data.get("diagnostics") if isinstance(data, dict) else None
@@ -109,10 +127,13 @@ def _write_outputs(data: dict, args, tree=None, *, protect, source=None) -> list
     from ..io import write_outputs
 
     report = getattr(args, "report", None)
+    output, html = (None if args.output == STDOUT else args.output), _report_html(data, report)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        written = write_outputs(data, output=args.output, report=report, report_html=_report_html(data, report),
+        written = write_outputs(data, output=output, report=None if report == STDOUT else report, report_html=html,
                                 exports=_gate_exports(data, args), protect=protect, source=source, tf_tree=tree)
+    if STDOUT in (args.output, report):
+        _to_stdout(_json(data) if args.output == STDOUT else html)
     for w in caught:
         print(f"handeye: warning: {cli_words(w.message)}", file=sys.stderr)
     return written
@@ -126,6 +147,8 @@ def _write_data(path, data: dict, protect=(), *, outputs=None) -> None:
     from ..io.atomic import Outputs
     from ..io.results import dump
 
+    if str(path) == STDOUT:
+        return _to_stdout(_json(data))
     if Path(path).suffix.lower() not in (".yaml", ".yml", ".json"):
         raise InputFileError(path, "unknown report file type; use .yaml, .yml or .json")
     out = outputs if outputs is not None else Outputs(protect=protect)

@@ -10,6 +10,7 @@ from ._options import (
     SETUPS,
     _add_geometry_args,
     _add_noise_args,
+    _add_quiet,
     _add_reduced_study_args,
     _floats,
     _method_names,
@@ -19,7 +20,7 @@ from ._options import (
     _seed,
     _setup_arg,
 )
-from ._outputs import _write_data
+from ._outputs import _to_stdout, _write_data
 
 
 def _add_candidate_args(p) -> None:
@@ -40,8 +41,9 @@ def _add_candidate_args(p) -> None:
     p.add_argument("--refine", type=int, default=2, metavar="PASSES",
                    help="solver-aware exchange passes after the ML design (default 2; 0 is fastest)")
     p.add_argument("--output", "-o", required=True, metavar="FILE.csv",
-                   help="write the chosen robot poses here (CSV x,y,z,qx,qy,qz,qw, base_T_gripper, metres)")
-    p.add_argument("--report", metavar="FILE", help="also write the plan report (.yaml, .yml or .json)")
+                   help="write the chosen robot poses here (CSV x,y,z,qx,qy,qz,qw, base_T_gripper, metres; - for stdout)")
+    p.add_argument("--report", metavar="FILE", help="also write the plan report (.yaml, .yml or .json; - for JSON on "
+                   "stdout)")
 
 
 def _candidates(args, X, Z, setup):
@@ -67,7 +69,9 @@ def _add_plan(p) -> None:
     e = psub.add_parser("evaluate", help="predicted accuracy, Lemma 2 degeneracy and per-axis observability of a plan")
     _add_geometry_args(e, "planned robot poses base_T_gripper")
     _add_reduced_study_args(e)
-    e.add_argument("--output", "-o", metavar="FILE", help="write the evaluation to FILE (.yaml, .yml or .json)")
+    e.add_argument("--output", "-o", metavar="FILE", help="write the evaluation to FILE (.yaml, .yml or .json; - for "
+                   "JSON on stdout)")
+    _add_quiet(e)
     e.set_defaults(func=_run_plan_evaluate)
     c = psub.add_parser("choose", help="choose the k candidate poses that minimize the predicted error of X")
     c.add_argument("-k", type=int, required=True, help="number of poses to choose")
@@ -82,11 +86,13 @@ def _add_plan(p) -> None:
     c.add_argument("--pairing", default="auto", choices=["auto", "all", "consecutive", "reference", "strided"])
     _add_noise_args(c)
     _add_candidate_args(c)
+    _add_quiet(c)
     c.set_defaults(func=_run_plan_choose)
     n = psub.add_parser("next", help="suggest the next best pose to add to the recorded stations")
     _add_geometry_args(n, "recorded robot poses base_T_gripper")
     _add_candidate_args(n)
     _add_reduced_study_args(n, dof=False)
+    _add_quiet(n)
     n.set_defaults(func=_run_plan_next)
 
 
@@ -100,7 +106,8 @@ def _run_plan_evaluate(args) -> int:
                        method=args.method, pairing=args.pairing, dof=dof)
     if args.output:
         _write_data(args.output, ev.to_dict(), protect=(args.robot, args.sensor, args.calibration))
-    print(ev.summary())
+    if not args.quiet:
+        print(ev.summary())
     return 0
 
 
@@ -110,7 +117,7 @@ def _run_plan_choose(args, recorded=None) -> int:
 
     outputs = Outputs(protect=(args.robot, args.sensor, args.calibration, args.candidates))
     for path in (args.output, args.report):
-        if path:
+        if path and path != "-":
             outputs.check(path)         # a bad output path fails before the search, not after
 
     noise = _noise(args)
@@ -133,12 +140,17 @@ def _run_plan_choose(args, recorded=None) -> int:
     else:
         ch = next_best_pose(recorded, cand, X=X, Z=Z, noise=noise, setup=setup, bounds=bounds,
                             criterion=args.criterion, method=args.method, pairing=args.pairing, dof=args.dof)
-    outputs.add(args.output, robot_poses_csv(ch.base_T_gripper))
+    if args.output == "-":
+        _to_stdout(robot_poses_csv(ch.base_T_gripper))
+    else:
+        outputs.add(args.output, robot_poses_csv(ch.base_T_gripper))
     if args.report:
         _write_data(args.report, ch.to_dict(), outputs=outputs)
     outputs.commit()                 # the poses and the plan report together, or nothing
-    print(ch.summary())
-    print(f"chosen poses written to {args.output}")
+    if not args.quiet:
+        print(ch.summary())
+        if args.output != "-":
+            print(f"chosen poses written to {args.output}")
     return 0
 
 

@@ -126,18 +126,20 @@ def _run_calibrate_rig(args, rig: dict) -> int:
                                estimate_scale=bool(getattr(args, "estimate_scale", False)),
                                robust=bool(getattr(args, "robust", False)), seed=getattr(args, "seed", 0) or 0)
     from ..io.rig import rig_result_dict
-    from ._outputs import _gate_exports, _implausible_exit
+    from ._outputs import _gate_exports, _implausible_exit, _json, _to_stdout
 
     data = rig_result_dict(result, inputs=inputs)
     exports = parse_exports(_gate_exports(data, args))      # withheld for an implausible rig unless --force
-    write_rig_result(result, args.output, exports=exports, inputs=inputs, data=data)
+    write_rig_result(result, None if args.output == "-" else args.output, exports=exports, inputs=inputs, data=data)
+    if args.output == "-":
+        _to_stdout(_json(data))
     if not args.quiet:
         for cam, rep in reports.items():
             used = len(rep["used"])
             print(f"camera {cam}: {used} of {len(rep['results'])} images used" + "".join(
                 f"\n  station {k + 1}: {r.reason}" for k, r in enumerate(rep["results"]) if not r.accepted))
         print(cli_words(result.summary()))
-        for p in [args.output] * bool(args.output) + [p for _, p in exports]:
+        for p in [args.output] * (bool(args.output) and args.output != "-") + [p for _, p in exports]:
             print(f"written: {p}")
     return _implausible_exit(data, args)
 
@@ -169,8 +171,8 @@ def _export_rig(args) -> int | None:
     if stray:
         raise UsageError(f"{', '.join(stray)} do not apply to a rig result: it exports every camera's X under the "
                          "frame names it holds")
-    fmt = args.format or format_from_path(args.output)
-    from ._outputs import _implausible
+    fmt = args.format or ("json" if args.output == "-" else format_from_path(args.output))
+    from ._outputs import _implausible, _to_stdout
 
     if _implausible(data) and not args.force:
         from . import EXIT_IMPLAUSIBLE
@@ -179,6 +181,9 @@ def _export_rig(args) -> int | None:
         return _refuse(f"{args.result} holds an implausible rig result ({bad}); not exported (exit status "
                        f"{EXIT_IMPLAUSIBLE}); pass --force to export it anyway", EXIT_IMPLAUSIBLE)
     text = rig_export_text(check_rig_result(data, path), fmt)
+    if args.output == "-":
+        return _to_stdout(text) or 0
     atomic_write(args.output, text, protect=[args.result], executable=fmt == "ros2-static")
-    print(f"written: {args.output} ({fmt}, every camera's X)")
+    if not args.quiet:
+        print(f"written: {args.output} ({fmt}, every camera's X)")
     return 0

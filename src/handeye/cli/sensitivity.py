@@ -40,7 +40,7 @@ def _run_sensitivity(args) -> int:
     noise = _noise(args)
     reduced = _reduced_study(args)
     outputs = Outputs(protect=(args.robot, args.sensor, args.calibration))
-    if args.output:
+    if args.output and args.output != "-":
         outputs.check(args.output)
     sweeps = []
     for spec in args.sweep:
@@ -71,7 +71,7 @@ def _run_sensitivity(args) -> int:
             texts.append(f"plot written to {out}")
     if args.output:
         _write_data(args.output, data, outputs=outputs)
-        texts.append(f"report written to {args.output}")
+        texts += [f"report written to {args.output}"] * (args.output != "-")
     outputs.commit()                 # the plots and the report together, or nothing
     if not args.quiet:
         print("\n".join(texts))

@@ -61,7 +61,7 @@ def _write(args, data: dict, protect) -> None:
         from ._outputs import _write_data
 
         _write_data(args.output, data, protect=protect)
-        if not args.quiet:
+        if not args.quiet and args.output != "-":
             print(f"written: {args.output}")
 
 

@@ -39,7 +39,7 @@ class Registry:
             if (name is None or n == name) and n not in self._solvers:
                 importlib.import_module(f"{__package__}.{module}")
                 if n not in self._solvers:          # the index and the module disagree: a bug
-                    raise RuntimeError(f"handeye.solvers.{module} does not register the {self.kind} solver {n!r}")
+                    raise ImportError(f"handeye.solvers.{module} does not register the {self.kind} solver {n!r}")
 
     def get(self, name: str) -> Callable:
         """The solver registered as ``name``; the error lists the known names."""
