@@ -102,6 +102,10 @@ def _gauss(x: np.ndarray, sigma_samples: float) -> np.ndarray:
     return gaussian_filter1d(x, sigma_samples, mode="nearest") if sigma_samples > 0 else x
 
 
+#: Points of the cross-correlation curve kept with an offset estimate (``OffsetEstimate.curve``).
+CURVE_POINTS = 400
+
+
 @dataclass
 class OffsetEstimate:
     """Clock offset ``t_robot = t_sensor + offset`` (seconds) and its standard error."""
@@ -112,6 +116,9 @@ class OffsetEstimate:
     grid_step: float
     method: str = "angular-speed cross-correlation"
     overlap_s: float = 0.0
+    #: The cross-correlation against the offset searched, ``(offsets_s, correlation)``, at most
+    #: :data:`CURVE_POINTS` points (the report's clock-offset plot); None for a given offset.
+    curve: tuple | None = None
 
     def summary(self) -> str:
         """One line: the offset (ms) with its standard error, its definition and how it was found."""
@@ -122,9 +129,13 @@ class OffsetEstimate:
                 f"{self.overlap_s:.1f} s, grid step {1e3 * self.grid_step:.3g} ms")
 
     def to_dict(self) -> dict:
-        return {"offset_s": self.offset, "offset_std_s": self.std, "correlation": self.correlation,
-                "grid_step_s": self.grid_step, "method": self.method, "overlap_s": self.overlap_s,
-                "definition": "t_robot = t_sensor + offset"}
+        out = {"offset_s": self.offset, "offset_std_s": self.std, "correlation": self.correlation,
+               "grid_step_s": self.grid_step, "method": self.method, "overlap_s": self.overlap_s,
+               "definition": "t_robot = t_sensor + offset"}
+        if self.curve is not None:
+            out["correlation_curve"] = {"offset_s": [float(v) for v in self.curve[0]],
+                                        "correlation": [float(v) for v in self.curve[1]]}
+        return out
 
 
 def _no_overlap(robot_span, sensor_span, max_offset):
@@ -247,7 +258,9 @@ def estimate_offset(robot_stamps, robot_poses, sensor_stamps, sensor_poses, *, m
     d_del = np.array([(tot_e - Je[b].sum()) / max(tot_J - JJ[b].sum(), 1e-300) for b in blocks])
     K = len(blocks)
     std = float(np.sqrt((K - 1) / K * np.sum((d_del - d_del.mean()) ** 2)))
-    return OffsetEstimate(d, std, float(rho[k]), h, overlap_s=float(m * h))
+    shown = np.flatnonzero(np.isfinite(rho))
+    shown = shown[np.linspace(0, len(shown) - 1, min(len(shown), CURVE_POINTS)).round().astype(int)]
+    return OffsetEstimate(d, std, float(rho[k]), h, overlap_s=float(m * h), curve=(lags[shown], rho[shown]))
 
 
 def refine_offset_with_X(robot_stamps, robot_poses, sensor_stamps, sensor_poses, X, *, setup: str = "eye_in_hand",
@@ -440,7 +453,7 @@ def synchronize(robot, sensor, *, setup: str = "eye_in_hand", max_offset: float 
             d, sd = refine_offset_with_X(robot.stamps, robot.poses, sensor.stamps, sensor.poses, X, setup=setup,
                                          offset=est.offset, window=max(5 * est.std, 4 * (est.grid_step or 0.01), 0.01))
             est = OffsetEstimate(d, sd, est.correlation, est.grid_step,
-                                 method=how, overlap_s=est.overlap_s)
+                                 method=how, overlap_s=est.overlap_s, curve=est.curve)
             idx, G = select(est.offset)
         refined = True
     return SyncResult(G, sensor.poses[idx].copy(), sensor.stamps[idx].copy(), est, stations, refined, notes)

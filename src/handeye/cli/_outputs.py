@@ -113,21 +113,21 @@ def _export_specs(args) -> list:
     return parse_exports(getattr(args, "export", []) or [])
 
 
-def _report_html(data: dict, path) -> str | None:
+def _report_html(data: dict, path, thumbnails=()) -> str | None:
     """The HTML report page of ``data`` when a report path is asked for (rendered here: io only writes)."""
     if not path:
         return None
     from ..report import render_report
 
-    return render_report(data)
+    return render_report(data, thumbnails=thumbnails)
 
 
-def _write_outputs(data: dict, args, tree=None, *, protect, source=None) -> list:
-    """write_outputs with the TF check's warnings printed on stderr."""
+def _write_outputs(data: dict, args, tree=None, *, protect, source=None, thumbnails=()) -> list:
+    """write_outputs with the TF check's warnings printed on stderr; ``thumbnails`` go into the report."""
     from ..io import write_outputs
 
     report = getattr(args, "report", None)
-    output, html = (None if args.output == STDOUT else args.output), _report_html(data, report)
+    output, html = (None if args.output == STDOUT else args.output), _report_html(data, report, thumbnails)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         written = write_outputs(data, output=output, report=None if report == STDOUT else report, report_html=html,

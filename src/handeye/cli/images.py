@@ -60,7 +60,12 @@ def _run_calibrate_images(args) -> int:
               "intrinsics": args.intrinsics or "calibrated from the images"}
     data = result_dict(result, inputs=inputs, extra=_frame_names(args, {}, args.setup.replace("-", "_")))
     data, tree = _camera_frame(args, data)
-    written = _write_outputs(data, args, tree, protect=[args.robot])
+    thumbs = ()
+    if args.report:
+        from ..vision.pipeline import overlay_thumbnails
+
+        thumbs = overlay_thumbnails(result)
+    written = _write_outputs(data, args, tree, protect=[args.robot], thumbnails=thumbs)
     if not args.quiet:
         print(cli_words(result.summary()))
         if args.overlays:

@@ -20,14 +20,14 @@ from html import escape
 import numpy as np
 
 from .. import se3
-from . import studies, svg
+from . import inputs, studies, svg
 
 __all__ = ["render_report", "write_report"]
 
 KNOWN = {"handeye_result", "conventions", "setup", "method", "pairing", "n_stations", "n_motions", "X", "Z",
          "residuals", "diagnostics", "warnings", "samples", "inputs", "frame_names", "uncertainty",
          "covariance", "rejected", "outliers", "timesync", "doctor", "sensitivity", "plan", "refined",
-         "cross_validation", "given"}
+         "cross_validation", "given", "target", "station_numbering", "stations", "reprojection", "images", "notes"}
 
 CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:24px auto;max-width:980px;color:#222;padding:0 12px}
@@ -43,6 +43,8 @@ svg .bar.pos{fill:#4c78a8}svg .bar.neg{fill:#f58518}svg .bar.hist{fill:#72a0c8}
 .plots{display:flex;flex-wrap:wrap;gap:8px}h3{font-size:1em;margin:18px 0 4px}
 svg .path.board{stroke-dasharray:none;stroke-width:2;fill:#d9d9d9;fill-opacity:.5;opacity:1}
 svg .path.sight{stroke-dasharray:2 4;opacity:.45}
+figure.thumb{margin:0;max-width:240px}figure.thumb img{width:240px;height:auto;border:1px solid #ddd}
+figure.thumb figcaption{font-size:.8em;color:#444;overflow-wrap:anywhere}
 """
 
 JS = """
@@ -126,8 +128,8 @@ def _generic(obj, depth: int = 0, key: str = "x", budget: list | None = None) ->
                     return "<span class='muted'>(no finite values)</span>"
                 note = (f"<span class='muted'>{len(obj)} values, {len(idx)} plotted</span>"
                         if len(idx) < len(obj) else "")
-                return svg.line_chart(idx[ok], vals[idx][ok], title=key.split("-")[-1][:80], svg_id=f"plot-{safe}",
-                                      width=520, height=160) + note
+                return svg.line_chart(idx[ok] + 1, vals[idx][ok], title=key.split("-")[-1][:80], svg_id=f"plot-{safe}",
+                                      xlabel="item (from 1)", width=520, height=160) + note
             return ", ".join(_fmt(float(v)) for v in obj)
         items = obj[:GENERIC_MAX_ITEMS]
         if items and all(isinstance(v, dict) for v in items):
@@ -381,10 +383,15 @@ def _scene(data: dict) -> tuple[str, dict] | tuple[None, None]:
     return out, info
 
 
-def _study(key: str, sec) -> str:
-    """A known section as tables and plots (:mod:`handeye.report.studies`), anything else as tables."""
+def _study(key: str, sec, data: dict | None = None, thumbnails=()) -> str:
+    """A known section as tables and plots (:mod:`handeye.report.studies`, :mod:`handeye.report.inputs`),
+    anything else as tables."""
     try:
         with np.errstate(all="ignore"):        # absurd numbers in a foreign file: no numpy chatter
+            if key == "images" and data is not None and inputs.is_images(data):
+                return inputs.images_section(data, thumbnails)
+            if key == "timesync" and inputs.is_timesync(sec):
+                return inputs.timesync_section(sec)
             if key == "sensitivity" and studies.is_sensitivity(sec):
                 return studies.sensitivity_section(sec)
             if key == "plan" and studies.is_plan(sec):
@@ -405,8 +412,12 @@ def _planned_poses(data: dict):
         return None
 
 
-def render_report(data: dict, *, title: str | None = None) -> str:
-    """The report as one HTML string (self-contained, offline)."""
+def render_report(data: dict, *, title: str | None = None, thumbnails=()) -> str:
+    """The report as one HTML string (self-contained, offline).
+
+    ``thumbnails``: overlay thumbnails of a calibration from images
+    (:func:`handeye.vision.pipeline.overlay_thumbnails`), embedded in its image section.
+    """
     setup = data.get("setup", "?").replace("_", "-")
     how = {True: " + maximum-likelihood refinement", False: " (closed form)"}.get(data.get("refined"), "")
     title = title or f"handeye calibration report: {setup}, {data.get('method', '?')}{how}"
@@ -449,6 +460,10 @@ def render_report(data: dict, *, title: str | None = None) -> str:
     body += ["<h2 id='diagnostics'>Diagnostics</h2>", _generic(data.get("diagnostics", {}), key="diagnostics")]
     body.append("<ul>" + "".join(f"<li class='warn'>{escape(w)}</li>" for w in warn) + "</ul>" if warn
                 else "<p class='ok'>No warnings.</p>")
+    if "images" in data or "reprojection" in data:
+        body += ["<h2 id='images'>Images</h2>", _study("images", {k: data[k] for k in ("images", "reprojection", "target",
+                                                                                       "stations", "notes") if k in data},
+                                                       data, thumbnails)]
     for key, head in (("timesync", "Time alignment"), ("doctor", "Convention doctor"),
                       ("sensitivity", "Sensitivity"), ("plan", "Motion plan")):
         if key in data:

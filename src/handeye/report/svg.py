@@ -159,7 +159,7 @@ def _legend(out: list, names: list, colors: list, x: float, y: float, dashed=())
 
 
 def histogram(edges, counts, *, title: str, unit: str, svg_id: str, markers=(), width: int = 640,
-              height: int = 224) -> str:
+              height: int = 224, ylabel: str = "trials") -> str:
     """A histogram from bin ``edges`` (K + 1) and ``counts`` (K), with vertical ``markers``:
     ``(label, value, color)`` lines such as the median and the 95th percentile."""
     e, c = np.asarray(edges, float), np.asarray(counts, float)
@@ -192,7 +192,7 @@ def histogram(edges, counts, *, title: str, unit: str, svg_id: str, markers=(), 
         out.append(f'<text x="{ml + (v - x0) * sx:.1f}" y="{mt + H + 14}" class="tick" text-anchor="middle">{v:.3g}</text>')
     out.append(f'<text x="{ml + W / 2}" y="{height - 4}" class="tick" text-anchor="middle">{escape(unit)}</text>'
                f'<text x="12" y="{mt + H / 2}" class="tick" transform="rotate(-90 12 {mt + H / 2})" '
-               f'text-anchor="middle">trials</text></svg>')
+               f'text-anchor="middle">{escape(ylabel)}</text></svg>')
     return "".join(out)
 
 
@@ -309,4 +309,97 @@ def lines_chart(xs, series: dict, *, title: str, svg_id: str, xlabel: str = "", 
     out.append(f'<text x="{ml + W / 2}" y="{height - 4}" class="tick" text-anchor="middle">{escape(xlabel)}</text>'
                f'<text x="12" y="{mt + H / 2}" class="tick" transform="rotate(-90 12 {mt + H / 2})" '
                f'text-anchor="middle">{escape(ylabel)}</text></svg>')
+    return "".join(out)
+
+
+def _range(lo: float, hi: float) -> tuple[float, float, float]:
+    """Round axis limits around ``lo..hi`` and their tick step (4 or 5 ticks)."""
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        lo, hi = 0.0, 1.0
+    if hi <= lo:
+        lo, hi = lo - 0.5 * max(abs(lo), 1e-9), hi + 0.5 * max(abs(hi), 1e-9)
+    step = _nice_max((hi - lo) / 4)
+    return step * np.floor(lo / step + 1e-9), step * np.ceil(hi / step - 1e-9), step
+
+
+def curve_chart(xs, ys, *, title: str, svg_id: str, xlabel: str, ylabel: str, marker=None, width: int = 640,
+                height: int = 230) -> str:
+    """A curve over a signed x range with signed y values (ticks on both axes), and an optional
+    ``marker = (label, x, std)``: a vertical line at ``x`` with a band of +-``std`` around it
+    (e.g. the clock offset found and its standard error on the correlation curve)."""
+    x, y = np.asarray(xs, float), np.asarray(ys, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    ml, mr, mt, mb = 56, 12, 28, 38
+    W, H = width - ml - mr, height - mt - mb
+    x0, x1, xstep = _range(float(x.min()), float(x.max())) if len(x) else (0.0, 1.0, 0.25)
+    y0, y1, ystep = _range(float(y.min()), float(y.max())) if len(y) else (0.0, 1.0, 0.25)
+
+    def px(v):
+        return ml + (v - x0) / (x1 - x0) * W
+
+    def py(v):
+        return mt + H - (v - y0) / (y1 - y0) * H
+
+    out = _frame(width, height, svg_id, title)
+    for k in range(int(round((y1 - y0) / ystep)) + 1):
+        v = y0 + k * ystep
+        out.append(f'<line x1="{ml}" y1="{py(v):.1f}" x2="{ml + W}" y2="{py(v):.1f}" class="grid"/>'
+                   f'<text x="{ml - 6}" y="{py(v) + 4:.1f}" class="tick" text-anchor="end">{v:.3g}</text>')
+    for k in range(int(round((x1 - x0) / xstep)) + 1):
+        v = x0 + k * xstep
+        out.append(f'<text x="{px(v):.1f}" y="{mt + H + 14}" class="tick" text-anchor="middle">{v:.3g}</text>')
+    if marker is not None:
+        label, value, std = marker
+        if value is not None and np.isfinite(value) and x0 <= value <= x1:
+            s = float(std) if std is not None and np.isfinite(std) else 0.0
+            a, b = px(max(value - s, x0)), px(min(value + s, x1))
+            out.append(f'<rect class="band" x="{a:.2f}" y="{mt}" width="{max(b - a, 1.0):.2f}" height="{H}" '
+                       f'style="fill:#e45756;fill-opacity:.2"><title>{escape(label)} +- {s:.4g}</title></rect>'
+                       f'<line class="marker" x1="{px(value):.1f}" y1="{mt}" x2="{px(value):.1f}" y2="{mt + H}" '
+                       f'stroke="#b42318" stroke-width="2" stroke-dasharray="5 3"/>'
+                       f'<text x="{min(px(value) + 4, ml + W - 4):.1f}" y="{mt + 12}" class="tick" '
+                       f'text-anchor="{"start" if px(value) < ml + 0.7 * W else "end"}" style="fill:#b42318">'
+                       f'{escape(label)}</text>')
+    pts = " ".join(f"{px(a):.2f},{py(b):.2f}" for a, b in zip(x, y))
+    out.append(f'<polyline class="series" points="{pts}"/>'
+               f'<text x="{ml + W / 2}" y="{height - 4}" class="tick" text-anchor="middle">{escape(xlabel)}</text>'
+               f'<text x="12" y="{mt + H / 2}" class="tick" transform="rotate(-90 12 {mt + H / 2})" '
+               f'text-anchor="middle">{escape(ylabel)}</text></svg>')
+    return "".join(out)
+
+
+def timeline(times, *, title: str, svg_id: str, labels=None, unit: str = "s", width: int = 640,
+             height: int = 110) -> str:
+    """Events on a time axis (e.g. the stations' capture times): one tick per event, labelled
+    ``labels`` (default counted from 1), thinned when there are many."""
+    t = np.asarray(times, float)
+    n = len(t)
+    labels = [str(i + 1) for i in range(n)] if labels is None else [str(v) for v in labels]
+    ml, mr, mt, mb = 56, 12, 30, 36
+    W = width - ml - mr
+    y = mt + 24
+    t0, t1, step = _range(float(np.nanmin(t)), float(np.nanmax(t))) if n else (0.0, 1.0, 0.25)
+
+    def px(v):
+        return ml + (v - t0) / (t1 - t0) * W
+
+    out = _frame(width, height, svg_id, title)
+    out.append(f'<line x1="{ml}" y1="{y}" x2="{ml + W}" y2="{y}" stroke="#444"/>')
+    for k in range(int(round((t1 - t0) / step)) + 1):
+        v = t0 + k * step
+        out.append(f'<line x1="{px(v):.1f}" y1="{y}" x2="{px(v):.1f}" y2="{y + 4}" stroke="#444"/>'
+                   f'<text x="{px(v):.1f}" y="{y + 16}" class="tick" text-anchor="middle">{v:.4g}</text>')
+    every = max(1, n // 30)
+    for i, v in enumerate(t):
+        if not np.isfinite(v):
+            continue
+        out.append(f'<line class="event" data-item="{i}" x1="{px(v):.2f}" y1="{y - 10}" x2="{px(v):.2f}" '
+                   f'y2="{y}" stroke="#4c78a8" stroke-width="2"><title>station {escape(labels[i])}: '
+                   f'{v:.6g} {escape(unit)}</title></line>')
+        if i % every == 0:
+            out.append(f'<text x="{px(v):.1f}" y="{y - 13}" class="tick" text-anchor="middle">'
+                       f'{escape(labels[i])}</text>')
+    out.append(f'<text x="{ml + W / 2}" y="{height - 4}" class="tick" text-anchor="middle">time [{escape(unit)}]'
+               '</text></svg>')
     return "".join(out)

@@ -424,15 +424,9 @@ def write_overlays(result: VisionCalibration, images, directory) -> list:
     points reprojected through the refined X, Z and robot pose (red crosses), the target frame's
     axes at that pose (at the image's own PnP pose for a rejected image that has one;
     :func:`draw_target_axes`), and the fit or the rejection reason as text."""
-    cv2 = _cv2()
     out_dir = Path(directory)
     out_dir.mkdir(parents=True, exist_ok=True)
-    fit = result.reprojection
-    ok = [k for k, r in enumerate(result.images) if r.accepted]
-    pred = fit.cam_T_target(result.base_T_gripper, result.setup) if fit is not None else None
-    pts = [r.detection.object_points for r in result.images if r.detection is not None]
-    axis_length = 0.5 * float(np.ptp(np.concatenate(pts)[:, :2], axis=0).min()) if pts else 0.05
-    axis_length = axis_length if axis_length > 0 else 0.05
+    pred, ok, axis_length = _overlay_setup(result)
     from ..io.atomic import Outputs
 
     out = Outputs()                         # the one atomic writer: every overlay or none
@@ -440,28 +434,78 @@ def write_overlays(result: VisionCalibration, images, directory) -> list:
         g = read_gray(im) if isinstance(im, (str, Path)) else np.asarray(im)
         if g is None:
             continue
-        vis = cv2.cvtColor(g, cv2.COLOR_GRAY2BGR)
-        if r.detection is not None:
-            for u, v in r.detection.image_points:
-                cv2.circle(vis, (int(round(u * 16)), int(round(v * 16))), 4 * 16, (0, 200, 0), 1, cv2.LINE_AA, 4)
-            u0, v0 = r.detection.image_points[0]   # the first point shows the orientation found
-            cv2.circle(vis, (int(round(u0)), int(round(v0))), 9, (255, 128, 0), 2, cv2.LINE_AA)
-        if r.accepted and pred is not None:
-            j = ok.index(k)
-            T = pred[j]
-            uv = fit.intrinsics.project(r.detection.object_points @ T[:3, :3].T + T[:3, 3])
-            for u, v in uv:
-                cv2.drawMarker(vis, (int(round(u)), int(round(v))), (0, 0, 255), cv2.MARKER_CROSS, 7, 1)
-            draw_target_axes(vis, fit.intrinsics, T, axis_length)
-            text, colour = f"reprojection RMS {fit.rms_px[j]:.2f} px ({fit.rms_mm[j]:.2f} mm)", (0, 160, 0)
-        else:
-            if r.pose is not None and result.intrinsics is not None:
-                draw_target_axes(vis, result.intrinsics, r.pose.cam_T_target, axis_length)
-            text, colour = f"rejected: {r.reason}", (0, 0, 255)
-        (tw, th), _ = cv2.getTextSize(text[:90], cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
-        cv2.rectangle(vis, (4, 4), (12 + tw, 12 + th + 4), (255, 255, 255), -1)
-        cv2.putText(vis, text[:90], (8, 8 + th), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
+        vis = _overlay(result, k, g, pred, ok, axis_length)
         name = Path(r.name).stem if isinstance(im, (str, Path)) else f"image_{k:03d}"
         path = out_dir / f"{name}_overlay.png"
         out.add(path, png_bytes(vis, path))
     return out.commit()
+
+
+def _overlay_setup(result: VisionCalibration):
+    """What every overlay of ``result`` needs: the predicted target poses, the accepted images and
+    the length of the drawn target axes."""
+    fit = result.reprojection
+    ok = [k for k, r in enumerate(result.images) if r.accepted]
+    pred = fit.cam_T_target(result.base_T_gripper, result.setup) if fit is not None else None
+    pts = [r.detection.object_points for r in result.images if r.detection is not None]
+    axis_length = 0.5 * float(np.ptp(np.concatenate(pts)[:, :2], axis=0).min()) if pts else 0.05
+    return pred, ok, axis_length if axis_length > 0 else 0.05
+
+
+def overlay_thumbnails(result: VisionCalibration, images=None, *, count: int = 4, width: int = 240) -> list:
+    """Small overlays (:func:`write_overlays`' drawing, ``width`` pixels wide, JPEG) of a few images
+    for the HTML report: the rejected images first, then the accepted ones that fit worst (largest
+    reprojection RMS), ``count`` in all, in station order.  ``images``: the images (default: read
+    from the file names the result holds).  Returns ``[{"station", "image", "caption", "jpeg"}]``
+    (station counted from 1); an image that cannot be read is left out."""
+    cv2 = _cv2()
+    images = [r.name for r in result.images] if images is None else list(images)
+    fit = result.reprojection
+    pred, ok, axis_length = _overlay_setup(result)
+    worst = sorted(ok, key=lambda k: -float(fit.rms_px[ok.index(k)])) if fit is not None else ok
+    pick = sorted(([k for k, r in enumerate(result.images) if not r.accepted] + worst)[:count])
+    out = []
+    for k in pick:
+        im = images[k]
+        g = read_gray(im) if isinstance(im, (str, Path)) else np.asarray(im)
+        if g is None:
+            continue
+        vis = _overlay(result, k, g, pred, ok, axis_length)
+        h = max(1, int(round(vis.shape[0] * width / vis.shape[1])))
+        small = cv2.resize(vis, (width, h), interpolation=cv2.INTER_AREA)
+        good, buf = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 80])
+        if not good:
+            continue
+        r = result.images[k]
+        caption = (f"reprojection RMS {fit.rms_px[ok.index(k)]:.2f} px" if r.accepted and fit is not None
+                   else f"rejected: {r.reason}")
+        out.append({"station": k + 1, "image": Path(str(r.name)).name, "caption": caption, "jpeg": buf.tobytes()})
+    return out
+
+
+def _overlay(result: VisionCalibration, k: int, g, pred, ok, axis_length):
+    """The overlay of image ``k`` (grey ``g``) as a BGR image (:func:`write_overlays`)."""
+    cv2 = _cv2()
+    fit, r = result.reprojection, result.images[k]
+    vis = cv2.cvtColor(g, cv2.COLOR_GRAY2BGR)
+    if r.detection is not None:
+        for u, v in r.detection.image_points:
+            cv2.circle(vis, (int(round(u * 16)), int(round(v * 16))), 4 * 16, (0, 200, 0), 1, cv2.LINE_AA, 4)
+        u0, v0 = r.detection.image_points[0]   # the first point shows the orientation found
+        cv2.circle(vis, (int(round(u0)), int(round(v0))), 9, (255, 128, 0), 2, cv2.LINE_AA)
+    if r.accepted and pred is not None:
+        j = ok.index(k)
+        T = pred[j]
+        uv = fit.intrinsics.project(r.detection.object_points @ T[:3, :3].T + T[:3, 3])
+        for u, v in uv:
+            cv2.drawMarker(vis, (int(round(u)), int(round(v))), (0, 0, 255), cv2.MARKER_CROSS, 7, 1)
+        draw_target_axes(vis, fit.intrinsics, T, axis_length)
+        text, colour = f"reprojection RMS {fit.rms_px[j]:.2f} px ({fit.rms_mm[j]:.2f} mm)", (0, 160, 0)
+    else:
+        if r.pose is not None and result.intrinsics is not None:
+            draw_target_axes(vis, result.intrinsics, r.pose.cam_T_target, axis_length)
+        text, colour = f"rejected: {r.reason}", (0, 0, 255)
+    (tw, th), _ = cv2.getTextSize(text[:90], cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
+    cv2.rectangle(vis, (4, 4), (12 + tw, 12 + th + 4), (255, 255, 255), -1)
+    cv2.putText(vis, text[:90], (8, 8 + th), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
+    return vis
