@@ -186,9 +186,10 @@ def _station_tests(rep: dict) -> str:
 
 def _thumbnails(thumbs) -> str:
     if not thumbs:
-        return ("<p class='muted' id='no-thumbnails'>Overlay thumbnails are drawn when the report is written by "
-                "<code>handeye calibrate --images ... --report</code> (a result file does not hold the detected "
-                "points); <code>--overlays DIR</code> writes every overlay at full size.</p>")
+        return ("<p class='muted' id='no-thumbnails'>Overlay thumbnails are drawn when the report is written with "
+                "the calibration from images (<code>handeye calibrate</code> with its report option): a result file "
+                "does not hold the detected points. The calibration's overlays option writes every overlay at full "
+                "size.</p>")
     figs = []
     for t in thumbs:
         src = base64.b64encode(bytes(t["jpeg"])).decode("ascii")
