@@ -13,7 +13,6 @@ import re
 import shlex
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from handeye.cli import main
@@ -120,7 +119,7 @@ def test_a_170_mm_miss_fails_with_sigmas_in_mm(workdirs, capsys, monkeypatch):
     code3, _, err3 = main(mm + ["--camera-sigma", "0.5mm,0.5mm,1.5mm", "--units", "mm", "-o", "t.yaml"]), *capsys.readouterr()
     import yaml
 
-    assert code3 == 1 and yaml.safe_load(Path("t.yaml").read_text())["points"][0]["bound_95_mm"] == pytest.approx(bound)
+    assert code3 == 1 and err3 == "" and yaml.safe_load(Path("t.yaml").read_text())["points"][0]["bound_95_mm"] == pytest.approx(bound)
     code4, _, _, data4 = _touch(capsys, "--camera-sigma", "0.5mm,0.5mm,1.5mm", "--robot-sigma", "2mm")
     assert data4["robot_sigma_mm"] == pytest.approx([2.0]) and data4["points"][0]["bound_95_mm"] > bound
 

@@ -19,6 +19,7 @@ import sys
 
 from ..errors import HandEyeError, UsageError
 from ._flags import cli_words
+from ._parser import Parser
 
 # Heavy modules (the solvers, SciPy's rotation stack, the readers) are imported inside the
 # functions that use them, and a command's module is imported only when that command is built,
@@ -54,34 +55,6 @@ def _builder(spec: str):
     """The builder function named by a ``COMMANDS`` entry ``"module:function"``."""
     module, _, function = spec.partition(":")
     return getattr(importlib.import_module(f"{__name__}.{module}"), function)
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with a short error: the one error line and a hint (``did you mean --robot?``, the
-    command's ``--help``) instead of the usage, which buries the error under two dozen lines."""
-
-    def error(self, message: str):
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n{self.prog}: {_hint(self, message)}\n")
-
-
-def _hint(parser: argparse.ArgumentParser, message: str) -> str:
-    """``did you mean --robot?`` for a mistyped option or choice (difflib), then where the help is."""
-    import difflib
-
-    guess = None
-    m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
-    if m:
-        choices = [c.strip().strip("'") for c in m.group(2).split(",")]
-        guess = next(iter(difflib.get_close_matches(m.group(1), choices, n=1, cutoff=0.5)), None)
-    elif message.startswith("unrecognized arguments: "):
-        options = [o for o in parser._option_string_actions if o.startswith("--")]
-        for word in message.split()[2:]:
-            if word.startswith("-"):
-                guess = next(iter(difflib.get_close_matches(word.split("=")[0], options, n=1, cutoff=0.6)), None)
-                if guess:
-                    break
-    see = f"see '{parser.prog} --help'"
-    return f"did you mean {guess}? {see}" if guess else see
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -186,6 +159,22 @@ def parse_args(argv=None) -> argparse.Namespace:
 EXIT_OK, EXIT_DATA, EXIT_USAGE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_PIPE = 0, 1, 2, 70, 130, 141
 
 
+def _run(args) -> int:
+    """A command with ``-o -`` (or ``--report -``): its document alone on stdout, printed once the
+    command has succeeded; what it prints meanwhile goes to stderr."""
+    import contextlib
+
+    from . import _outputs
+
+    if getattr(args, "output", None) == getattr(args, "report", None) == "-":
+        raise UsageError("-o - and --report - both ask for stdout: write one of them to a file")
+    _outputs.STDOUT_DOCUMENTS.clear()
+    with contextlib.redirect_stdout(sys.stderr):
+        code = args.func(args)
+    sys.stdout.write("".join(_outputs.STDOUT_DOCUMENTS))
+    return code
+
+
 def _silence_stdout() -> None:
     """After a closed pipe: point stdout at /dev/null so that the interpreter's final flush
     does not raise a second BrokenPipeError."""
@@ -213,20 +202,7 @@ def main(argv=None) -> int:
         argv = [a for k, a in enumerate(argv) if not (a == "--debug" and k < cut)]
     try:
         args = parse_args(argv)
-        dashes = [flag for flag in ("output", "report") if getattr(args, flag, None) == "-"]
-        if len(dashes) > 1:
-            raise UsageError("-o - and --report - both ask for stdout: write one of them to a file")
-        if not dashes:
-            code = args.func(args)
-        else:                           # -o -: the document alone on stdout, printed once the command succeeded
-            import contextlib
-
-            from . import _outputs
-
-            _outputs.STDOUT_DOCUMENTS.clear()
-            with contextlib.redirect_stdout(sys.stderr):
-                code = args.func(args)
-            sys.stdout.write("".join(_outputs.STDOUT_DOCUMENTS))
+        code = _run(args) if "-" in (getattr(args, "output", None), getattr(args, "report", None)) else args.func(args)
         sys.stdout.flush()              # a closed pipe shows here, not at interpreter exit
         return code
     except UsageError as e:             # conflicting or incomplete options, like argparse's own errors

@@ -252,24 +252,3 @@ def _add_geometry_args(p, robot_help: str) -> None:
     p.add_argument("--pairing", default="auto", choices=["auto", "all", "consecutive", "reference", "strided"],
                    help="how stations are paired into motions (default auto)")
     _add_noise_args(p)
-
-
-#: Length units a sigma may carry (``0.5mm``), in metres.
-LENGTH_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6}
-
-
-def _lengths(text, flag: str, n=(1, 3), *, bare_units: str) -> tuple[list, bool]:
-    """Comma-separated lengths, each with its unit (``0.5mm,0.5mm,1.5mm``), in metres; and
-    whether the values were bare numbers (read in ``bare_units``, the deprecated form).
-
-    A unit on some values but not on others is refused: ``0.5,0.5,1.5mm`` could mean either."""
-    import re
-
-    items = [t.strip() for t in str(text).split(",") if t.strip()]
-    found = [re.fullmatch(r"(.*?\d\.?)\s*(" + "|".join(LENGTH_UNITS) + r")", t) for t in items]
-    if any(found) and not all(found):
-        raise UsageError(f"{flag} {text}: give every value its unit (e.g. 0.5mm,0.5mm,1.5mm), or none")
-    if all(found) and found:
-        numbers = _floats(",".join(m.group(1) for m in found), flag, n)
-        return [v * LENGTH_UNITS[m.group(2)] for v, m in zip(numbers, found)], False
-    return [v * LENGTH_UNITS[bare_units] for v in _floats(text, flag, n)], True

@@ -228,9 +228,8 @@ def _add_touch(p) -> None:
 
 
 def _run_touch(args) -> int:
-    import sys
-
-    from ._options import _floats, _lengths, _pose_arg
+    from ._options import _floats, _pose_arg
+    from ._units import _sigmas
     from ..validation import camera_point_from_pixel, touch
 
     level = _level(args)
@@ -275,19 +274,8 @@ def _run_touch(args) -> int:
         raise UsageError("give the touched point: --robot-point x,y,z (base frame), or --touch-pose and --tcp")
     G = poses(args.robot_pose, "--robot") if args.robot_pose else None
 
-    def sigma(text, flag):
-        if text is None:
-            return None
-        s, bare = _lengths(text, flag, (1, 3), bare_units=args.units)
-        if any(v < 0 for v in s):
-            raise HandEyeError(f"{flag}: sigmas must not be negative")
-        if bare:                    # deprecated: a bare sigma took --units, so 0.5 with --units m was 500 mm
-            print(f"handeye: warning: {flag} {text} has no unit: read in --units {args.units} as "
-                  f"{', '.join(f'{1e3 * v:g}' for v in s)} mm; give the unit with each value (e.g. "
-                  f"{','.join(f'{1e3 * v:g}mm' for v in s)}); bare sigmas are deprecated", file=sys.stderr)
-        return s
-
-    cs, rs = sigma(args.camera_sigma, "--camera-sigma"), sigma(args.robot_sigma, "--robot-sigma")
+    cs, rs = (_sigmas(args.camera_sigma, "--camera-sigma", args.units),
+              _sigmas(args.robot_sigma, "--robot-sigma", args.units))
     t = touch(cal, robot_point, pc, base_T_gripper=G, camera_point_cov=cs, robot_point_cov=rs, tcp=tcp,
               touch_pose=touch_pose, noise=_given_noise(args), level=level)
     sigmas = {f"{k}_sigma_mm": [1e3 * v for v in x] for k, x in (("camera", cs), ("robot", rs)) if x is not None}

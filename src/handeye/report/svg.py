@@ -376,7 +376,7 @@ def timeline(times, *, title: str, svg_id: str, labels=None, unit: str = "s", wi
     t = np.asarray(times, float)
     n = len(t)
     labels = [str(i + 1) for i in range(n)] if labels is None else [str(v) for v in labels]
-    ml, mr, mt, mb = 56, 12, 30, 36
+    ml, mr, mt = 56, 12, 30
     W = width - ml - mr
     y = mt + 24
     t0, t1, step = _range(float(np.nanmin(t)), float(np.nanmax(t))) if n else (0.0, 1.0, 0.25)

@@ -23,9 +23,12 @@ ambiguity; determinant) are made by :func:`handeye.solve_axxb`, not by the solve
 from __future__ import annotations
 
 import importlib
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from ._registry import Registry
+
+if TYPE_CHECKING:
+    import numpy as np
 
 Solver = Callable[["np.ndarray", "np.ndarray"], "np.ndarray"]
 
