@@ -35,7 +35,7 @@ def _add_calibrate(p) -> None:
                         "calibrate them from the images; for a rig NAME=FILE per camera")
     v.add_argument("--refine-intrinsics", action="store_true", help="refine the intrinsics jointly with X and Z")
     v.add_argument("--overlays", metavar="DIR", help="write per-image overlays of detected and reprojected points")
-    p.add_argument("--output", "-o", metavar="FILE", help="write the result to FILE (.yaml, .yml or .json)")
+    p.add_argument("--output", "-o", metavar="FILE", help="write the result to FILE (.yaml, .yml or .json; - for JSON on stdout)")
     _add_outputs(p)
     f = p.add_argument_group("frame names of X (written in the result and every export)")
     f.add_argument("--parent-frame", metavar="NAME", help="X's parent frame, e.g. tool0 (eye-in-hand) or base_link "

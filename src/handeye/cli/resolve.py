@@ -18,7 +18,7 @@ def _add_resolve(s) -> None:
     s.add_argument("--add-sensor", metavar="FILE", help="more stations: sensor poses cam_T_target")
     s.add_argument("--units", choices=["m", "mm"], default=None, help="units of the added files")
     _add_estimation(s)
-    s.add_argument("--output", "-o", metavar="FILE", help="write the new result (.yaml/.json)")
+    s.add_argument("--output", "-o", metavar="FILE", help="write the new result (.yaml/.json; - for JSON on stdout)")
     _add_outputs(s)
     s.add_argument("--quiet", "-q", action="store_true")
     s.set_defaults(func=_run_resolve)

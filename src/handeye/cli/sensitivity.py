@@ -24,7 +24,7 @@ def _add_sensitivity(p) -> None:
                         "(repeatable)")
     p.add_argument("--plot", metavar="FILE.png|FILE.svg",
                    help="plot each sweep to FILE_<kind>.png/.svg (needs matplotlib: pip install 'handeye[plot]')")
-    p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE (.yaml, .yml or .json)")
+    p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE (.yaml, .yml or .json; - for JSON on stdout)")
     p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_run_sensitivity)

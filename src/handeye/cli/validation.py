@@ -14,7 +14,7 @@ from ..errors import HandEyeError, UsageError
 
 
 def _add_common_output(p) -> None:
-    p.add_argument("--output", "-o", metavar="FILE", help="write the check's numbers to FILE (.yaml, .yml or .json)")
+    p.add_argument("--output", "-o", metavar="FILE", help="write the check's numbers to FILE (.yaml, .yml or .json; - for JSON on stdout)")
     p.add_argument("--level", type=float, default=0.05, metavar="ALPHA",
                    help="level of the verdict (default 0.05: a consistent calibration passes 95%% of the time)")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors and the verdict")
