@@ -103,7 +103,10 @@ def test_image_report_embeds_small_overlay_thumbnails(image_run):
         assert len(raw) < 40_000                                  # small
         img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
         assert img.shape[1] == 240 and img.shape[0] < 240
-        assert (img[..., 1].astype(int) - img[..., 2] > 80).any()   # the green detected-point circles are drawn
+        img = img.astype(int)
+        # the rendered image is grey: the green circles of the detected points and the coloured axes are the overlay
+        assert (img[..., 1] - np.maximum(img[..., 0], img[..., 2]) > 40).sum() >= 50
+        assert (img.max(-1) - img.min(-1) > 60).sum() >= 50
 
 
 def test_report_of_an_image_result_file_says_where_thumbnails_come_from(image_run, tmp_path):
