@@ -19,6 +19,7 @@ import sys
 
 from ..errors import HandEyeError, UsageError
 from ._flags import EscapedStream, cli_words, terminal_text
+from ._parser import Parser
 
 # Heavy modules (the solvers, SciPy's rotation stack, the readers) are imported inside the
 # functions that use them, and a command's module is imported only when that command is built,
@@ -46,6 +47,7 @@ COMMANDS = {
     "compare": ("did the camera move? compare two results against both their uncertainties", "validation:_add_compare"),
     "touch": ("touch test: a point touched by the tool tip vs the same point seen by the camera", "validation:_add_touch"),
     "methods": ("list the registered solvers", "methods:_add_methods"),
+    "completion": ("print a shell completion script (bash, zsh or fish)", "completion:_add_completion"),
 }
 
 
@@ -64,7 +66,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     """
     from .. import __version__
 
-    parser = argparse.ArgumentParser(prog="handeye", description="Robot hand-eye calibration.")
+    parser = Parser(prog="handeye", description="Robot hand-eye calibration.")
     parser.add_argument("--version", action="version", version=f"handeye {__version__}")
     parser.add_argument("--debug", action="store_true",
                         help="print the traceback of an internal error (may be given anywhere on the line)")
@@ -145,12 +147,32 @@ def parse_args(argv=None) -> argparse.Namespace:
     args, extras = parser.parse_known_args(argv)
     if extras:
         commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        commands.choices.get(getattr(args, "command", None), parser).error(_unrecognized(argv, extras))
+        sub = commands.choices.get(getattr(args, "command", None), parser)
+        actions = next((a for a in sub._actions if isinstance(a, argparse._SubParsersAction)), None)
+        if actions is not None and getattr(args, "plan_command", None) in actions.choices:
+            sub = actions.choices[args.plan_command]        # plan evaluate|choose|next
+        sub.error(_unrecognized(argv, extras))
     return args
 
 
 #: Exit codes (docs/errors.md).
 EXIT_OK, EXIT_DATA, EXIT_USAGE, EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_PIPE = 0, 1, 2, 70, 130, 141
+
+
+def _run(args) -> int:
+    """A command with ``-o -`` (or ``--report -``): its document alone on stdout, printed once the
+    command has succeeded; what it prints meanwhile goes to stderr."""
+    import contextlib
+
+    from . import _outputs
+
+    if getattr(args, "output", None) == getattr(args, "report", None) == "-":
+        raise UsageError("-o - and --report - both ask for stdout: write one of them to a file")
+    _outputs.STDOUT_DOCUMENTS.clear()
+    with contextlib.redirect_stdout(sys.stderr):
+        code = args.func(args)
+    sys.stdout.write("".join(_outputs.STDOUT_DOCUMENTS))
+    return code
 
 
 def _silence_stdout() -> None:
@@ -213,7 +235,7 @@ def _main(argv=None) -> int:
         argv = [a for k, a in enumerate(argv) if not (a == "--debug" and k < cut)]
     try:
         args = parse_args(argv)
-        code = args.func(args)
+        code = _run(args) if "-" in (getattr(args, "output", None), getattr(args, "report", None)) else args.func(args)
         sys.stdout.flush()              # a closed pipe shows here, not at interpreter exit
         return code
     except UsageError as e:             # conflicting or incomplete options, like argparse's own errors
@@ -250,32 +272,5 @@ def _main(argv=None) -> int:
               "with the command line and, if you can, the input files"
               + ("." if debug else "; run again with --debug for the traceback."), file=sys.stderr)
         return EXIT_INTERNAL
-
-
-def run() -> None:
-    """The ``handeye`` console script and ``python -m handeye``: ``sys.exit(main())``, except that
-    an interrupted run flushes its output and ends at once with ``os._exit(130)``.
-
-    Nothing is left to write then (every output was committed or not before :func:`main`
-    returned), and the interpreter's shutdown after an interrupt is not to be trusted: with a
-    plain ``sys.exit(130)``, 2 of 20 interrupts in the first second (while the extension modules
-    import) still ended the process by SIGINT after "handeye: interrupted" was printed (CPython
-    does so when it has recorded an unhandled KeyboardInterrupt, a flag an extension's nested
-    ``PyRun_*`` call can set and nothing clears), and native libraries (numba's LLVM) may crash
-    in their finalizers.
-    """
-    code = main()
-    if code == EXIT_INTERRUPTED:
-        import os
-
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError, AttributeError):
-                pass
-        os._exit(code)
-    sys.exit(code)
-
-
 if __name__ == "__main__":  # pragma: no cover
-    run()
+    sys.exit(main())

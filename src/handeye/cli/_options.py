@@ -165,7 +165,7 @@ def _add_camera_frame(g) -> None:
 
 
 def _add_outputs(p) -> None:
-    from ..io.exports import FORMATS
+    from ..io import FORMATS
 
     p.add_argument("--report", metavar="FILE", help="write a self-contained HTML report")
     p.add_argument("--export", action="append", default=[], metavar="[FORMAT:]FILE",
@@ -174,6 +174,10 @@ def _add_outputs(p) -> None:
     p.add_argument("--force", action="store_true",
                    help=f"write the exports even when the result is implausible (the exit status is still "
                         f"{EXIT_IMPLAUSIBLE})")
+
+
+def _add_quiet(p, what: str = "print nothing but errors") -> None:
+    p.add_argument("--quiet", "-q", action="store_true", help=what)
 
 
 def _add_noise_args(p) -> None:

@@ -24,7 +24,7 @@ def _add_sensitivity(p) -> None:
                         "(repeatable)")
     p.add_argument("--plot", metavar="FILE.png|FILE.svg",
                    help="plot each sweep to FILE_<kind>.png/.svg (needs matplotlib: pip install 'handeye[plot]')")
-    p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE (.yaml, .yml or .json)")
+    p.add_argument("--output", "-o", metavar="FILE", help="write the report to FILE (.yaml, .yml or .json; - for JSON on stdout)")
     p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors")
     p.set_defaults(func=_run_sensitivity)
@@ -40,7 +40,7 @@ def _run_sensitivity(args) -> int:
     noise = _noise(args)
     reduced = _reduced_study(args)
     outputs = Outputs(protect=(args.robot, args.sensor, args.calibration))
-    if args.output:
+    if args.output and args.output != "-":
         outputs.check(args.output)
     sweeps = []
     for spec in args.sweep:
@@ -71,7 +71,7 @@ def _run_sensitivity(args) -> int:
             texts.append(f"plot written to {out}")
     if args.output:
         _write_data(args.output, data, outputs=outputs)
-        texts.append(f"report written to {args.output}")
+        texts += [f"report written to {args.output}"] * (args.output != "-")
     outputs.commit()                 # the plots and the report together, or nothing
     if not args.quiet:
         print("\n".join(texts))

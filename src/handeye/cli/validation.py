@@ -14,7 +14,7 @@ from ..errors import HandEyeError, UsageError
 
 
 def _add_common_output(p) -> None:
-    p.add_argument("--output", "-o", metavar="FILE", help="write the check's numbers to FILE (.yaml, .yml or .json)")
+    p.add_argument("--output", "-o", metavar="FILE", help="write the check's numbers to FILE (.yaml, .yml or .json; - for JSON on stdout)")
     p.add_argument("--level", type=float, default=0.05, metavar="ALPHA",
                    help="level of the verdict (default 0.05: a consistent calibration passes 95%% of the time)")
     p.add_argument("--quiet", "-q", action="store_true", help="print nothing but errors and the verdict")
@@ -61,7 +61,7 @@ def _write(args, data: dict, protect) -> None:
         from ._outputs import _write_data
 
         _write_data(args.output, data, protect=protect)
-        if not args.quiet:
+        if not args.quiet and args.output != "-":
             print(f"written: {args.output}")
 
 
@@ -215,10 +215,13 @@ def _add_touch(p) -> None:
     p.add_argument("--robot", dest="robot_pose", action="append", default=[], metavar="x,y,z,qx,qy,qz,qw",
                    help="eye-in-hand: the robot pose base_T_gripper when the camera measured the point")
     p.add_argument("--camera-sigma", metavar="S or SX,SY,SZ",
-                   help="the camera's measurement noise of the point (1-sigma, camera frame x,y,z)")
-    p.add_argument("--robot-sigma", metavar="S or SX,SY,SZ", help="the touch's own positioning noise (1-sigma, base frame)")
+                   help="the camera's measurement noise of the point (1-sigma, camera frame x,y,z), each with its "
+                        "unit: 0.5mm,0.5mm,1.5mm (m, cm, mm, um)")
+    p.add_argument("--robot-sigma", metavar="S or SX,SY,SZ",
+                   help="the touch's own positioning noise (1-sigma, base frame), with its unit: 0.2mm")
     p.add_argument("--units", choices=["m", "mm"], default="m",
-                   help="units of every point, depth, sigma and pose translation given here (default m)")
+                   help="units of every point, depth and pose translation given here (default m); sigmas carry "
+                        "their own unit")
     _add_given_noise(p)
     _add_common_output(p)
     p.set_defaults(func=_run_touch)
@@ -226,6 +229,7 @@ def _add_touch(p) -> None:
 
 def _run_touch(args) -> int:
     from ._options import _floats, _pose_arg
+    from ._units import _sigmas
     from ..validation import camera_point_from_pixel, touch
 
     level = _level(args)
@@ -270,18 +274,12 @@ def _run_touch(args) -> int:
         raise UsageError("give the touched point: --robot-point x,y,z (base frame), or --touch-pose and --tcp")
     G = poses(args.robot_pose, "--robot") if args.robot_pose else None
 
-    def sigma(text, flag):
-        if text is None:
-            return None
-        s = numbers(text, flag, (1, 3))
-        if any(v < 0 for v in s):
-            raise HandEyeError(f"{flag}: sigmas must not be negative")
-        return s
-
-    cs, rs = sigma(args.camera_sigma, "--camera-sigma"), sigma(args.robot_sigma, "--robot-sigma")
+    cs, rs = (_sigmas(args.camera_sigma, "--camera-sigma", args.units),
+              _sigmas(args.robot_sigma, "--robot-sigma", args.units))
     t = touch(cal, robot_point, pc, base_T_gripper=G, camera_point_cov=cs, robot_point_cov=rs, tcp=tcp,
               touch_pose=touch_pose, noise=_given_noise(args), level=level)
-    data = {"handeye_touch": 1, "result": str(args.result), **t.to_dict()}
+    sigmas = {f"{k}_sigma_mm": [1e3 * v for v in x] for k, x in (("camera", cs), ("robot", rs)) if x is not None}
+    data = {"handeye_touch": 1, "result": str(args.result), **sigmas, **t.to_dict()}
     _write(args, data, [args.result, args.intrinsics])
     if args.quiet:
         print(f"touch test: {'consistent' if t.consistent else 'NOT consistent'}")
