@@ -348,13 +348,16 @@ def test_block_device_output_is_refused(files, capsys):
 N_FILES, ROUNDS = 4, 12
 
 
-def _racer(d: str, tag: str, start, done, slow: bool, lock: bool):
+def _racer(d: str, tag: str, start, done, slow: bool, lock: bool, step=None):
     if slow:                # a pause after each rename: a mixed set would be all but certain
         real = os.replace
 
         def replace(src, dst):
             real(src, dst)
-            time.sleep(0.002)
+            if step is not None:        # without the lock: the two commits rename in lockstep
+                step.wait(timeout=60)
+            else:
+                time.sleep(0.002)
 
         os.replace = replace
     if not lock:
@@ -373,7 +376,11 @@ def _race(d: Path, *, lock: bool) -> int:
     rounds that ended with files from both."""
     ctx = multiprocessing.get_context("fork")
     start, done = ctx.Barrier(3), ctx.Barrier(3)
-    procs = [ctx.Process(target=_racer, args=(str(d), tag, start, done, True, lock)) for tag in "AB"]
+    # with the lock, a pause after each rename gives the other commit every chance to interleave;
+    # without it, a barrier after each rename interleaves them file by file (a round stays unmixed
+    # with probability 1/8, all 12 with 1e-11), whatever the machine's load
+    step = None if lock else ctx.Barrier(2)
+    procs = [ctx.Process(target=_racer, args=(str(d), tag, start, done, True, lock, step)) for tag in "AB"]
     for p in procs:
         p.start()
     mixed = 0
