@@ -589,6 +589,67 @@ def split_stations(data: dict, path) -> tuple[dict, tuple | None]:
     return out, (str(side), buf.getvalue())
 
 
+#: The sidecar's arrays: shape (given the number of stations n) and dtype.
+_SIDE_SHAPES = {"base_T_gripper": ((7,), "<f8"), "cam_T_target": ((7,), "<f8"), "residual_rot_deg": ((), "<f8"),
+                "residual_trans_mm": ((), "<f8"), "inliers": ((), "|b1")}
+#: A sidecar may expand to at most this many times its size on disk (handeye writes it uncompressed;
+#: np.savez_compressed of real residuals and poses gains less than 2x), and to any size up to
+#: SIDECAR_FREE_BYTES: beyond both it is a compression bomb.
+SIDECAR_MAX_RATIO = 50
+SIDECAR_FREE_BYTES = 64 << 20
+
+
+def _read_sidecar(side: Path, n: int) -> dict:
+    """The per-station arrays of a sidecar of a result with ``n`` stations.
+
+    Before anything is decompressed, every member's declared size (the zip directory) and the
+    shape and dtype in its ``.npy`` header are checked against what ``n`` stations need, so a
+    damaged or hostile sidecar (a compression bomb, an array of another length) is refused
+    without expanding it."""
+    import zipfile
+
+    from numpy.lib import format as npy
+
+    def bad(msg):
+        return InputFileError(side, f"the result's per-station sidecar: {msg}")
+
+    try:
+        disk = side.stat().st_size
+        with zipfile.ZipFile(side) as zf:
+            infos = [i for i in zf.infolist() if i.filename.endswith(".npy") and i.filename[:-4] in _SIDE_KEYS]
+            total = sum(i.file_size for i in infos)
+            if total > max(SIDECAR_FREE_BYTES, SIDECAR_MAX_RATIO * disk):
+                raise bad(f"its members declare {total / 1e6:.1f} MB uncompressed from {disk / 1e6:.1f} MB on disk "
+                          f"(more than {SIDECAR_MAX_RATIO}x: a compression bomb, or not written by handeye); refused "
+                          "before decompressing")
+            arrays = {}
+            for info in infos:
+                key = info.filename[:-4]
+                tail, dtype = _SIDE_SHAPES[key]
+                want = (n, *tail)
+                with zf.open(info) as f:
+                    version = npy.read_magic(f)
+                    if version not in ((1, 0), (2, 0)):
+                        raise bad(f"member {info.filename!r}: .npy version {version} not supported")
+                    read = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+                    shape, fortran, dt = read(f, max_header_size=10_000)
+                    if shape != want or dt != np.dtype(dtype) or fortran:
+                        raise bad(f"member {info.filename!r} holds an array of shape {shape} and dtype {dt}; "
+                                  f"{n} stations need shape {want} and dtype {np.dtype(dtype)}")
+                    need = f.tell() + int(np.prod(want)) * dt.itemsize
+                    if info.file_size != need:
+                        raise bad(f"member {info.filename!r} declares {info.file_size} bytes; its header says {need}")
+                    a = np.frombuffer(f.read(need - f.tell()), dtype=dt)
+                if a.size != int(np.prod(want)):
+                    raise bad(f"member {info.filename!r} is truncated")
+                arrays[key] = a.reshape(want)
+    except InputFileError:
+        raise
+    except Exception as e:  # noqa: BLE001 - numpy/zipfile raise many types for a damaged file
+        raise InputFileError(side, f"cannot read the result's per-station sidecar: {e}") from None
+    return arrays
+
+
 def join_stations(data: dict, path) -> dict:
     """The inverse of :func:`split_stations`: a result read with its sidecar's arrays put back."""
     sf = data.get("stations_file")
@@ -597,11 +658,11 @@ def join_stations(data: dict, path) -> dict:
     if not isinstance(sf, dict) or not isinstance(sf.get("path"), str) or "/" in sf["path"] or "\\" in sf["path"]:
         raise InputFileError(path, "result file field stations_file: expected {path: NAME.stations.npz} beside the result")
     side = Path(path).parent / sf["path"]
-    try:
-        with np.load(side, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files if k in _SIDE_KEYS}
-    except Exception as e:  # noqa: BLE001 - numpy/zipfile raise many types for a damaged file
-        raise InputFileError(side, f"cannot read the result's per-station sidecar: {e}") from None
+    n = data.get("n_stations")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1 or sf.get("n_stations") != n:
+        raise InputFileError(path, f"result file field stations_file.n_stations: {sf.get('n_stations')!r} is not the "
+                                   f"result's n_stations {n!r}")
+    arrays = _read_sidecar(side, n)
     for k, a in arrays.items():
         if a.dtype.kind not in "fb" or (a.dtype.kind == "f" and not np.isfinite(a).all()):
             raise InputFileError(side, f"array {k!r} holds non-finite or non-numeric values")
