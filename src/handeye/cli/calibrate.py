@@ -61,6 +61,7 @@ def _stage_note(n: int, quiet: bool):
 def _run_calibrate(args) -> int:
     from ..calibration import calibrate
     from ..io import result_dict
+    from ..io.stations import input_paths, read_as_text
 
     from .rig import _rig_inputs, _run_calibrate_rig
 
@@ -84,8 +85,12 @@ def _run_calibrate(args) -> int:
     extra = _frame_names(args, extra, args.setup.replace("-", "_"))
     data = result_dict(result, inputs=inputs, extra=extra)
     data, tree = _camera_frame(args, data)
-    written = _write_outputs(data, args, tree, protect=list(inputs.values()))
+    written = _write_outputs(data, args, tree, protect=input_paths(inputs))
     if not args.quiet:
+        for role in ("robot", "sensor"):
+            said = read_as_text(inputs, role)
+            if said:
+                print(said)
         if "timesync" in extra:
             ts = extra["timesync"]
             print(f"time alignment: t_robot = t_sensor + {ts['offset_s']:.6f} s (std {ts['offset_std_s'] * 1e3:.3f} ms), "

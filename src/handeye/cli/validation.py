@@ -149,7 +149,9 @@ def _run_validate(args) -> int:
     v.notes += notes
     data = {"handeye_validation": 1, "result": str(args.result), "inputs": {k: str(x) for k, x in inputs.items()},
             "units": {"rotation": "deg", "translation": "mm"}, **v.to_dict()}
-    _write(args, data, [args.result, *inputs.values()])
+    from ..io.stations import input_paths
+
+    _write(args, data, [args.result, *input_paths(inputs)])
     if args.quiet:
         print(f"validation: {v.verdict}")
     else:

@@ -108,6 +108,33 @@ class PoseFile:
     stamps: np.ndarray | None = None
     ids: list | None = None
     format: str = "xyzw"                   # the row layout (a POSE_FORMATS name)
+    how: dict = field(default_factory=dict)  # how the file was read: :func:`describe`
+
+
+def rotation_text(fmt: PoseFormat) -> str:
+    """How a layout's rotation columns are read, e.g. ``"Euler ZYX (intrinsic, moving axes),
+    degrees: R = Rz(a) Ry(b) Rx(c)"``."""
+    rot = [c for c in fmt.cols if c not in ("x", "y", "z")]
+    if fmt.rotation in ("quat_xyzw", "quat_wxyz"):
+        order = "scalar last" if fmt.rotation == "quat_xyzw" else "scalar first"
+        return f"quaternion {', '.join(rot)} ({order})"
+    if fmt.rotation == "matrix":
+        return "4x4 matrix, row-major"
+    if fmt.rotation == "rotvec":
+        return f"rotation vector {', '.join(rot)} (axis times angle), radians"
+    seq, unit = fmt.euler, {"deg": "degrees", "rad": "radians"}[fmt.unit]
+    factors = [f"R{a.lower()}({c})" for a, c in zip(seq, rot)]
+    kind = "intrinsic, moving axes" if seq.isupper() else "extrinsic, fixed axes"
+    return f"Euler {seq} ({kind}), {unit}: R = {' '.join(factors if seq.isupper() else factors[::-1])}"
+
+
+def describe(fmt: PoseFormat, units: str, units_from: str, **extra) -> dict:
+    """How a pose file was read, as strings (a result's ``inputs``, the command line's summary):
+    ``layout`` (name and columns), ``rotation`` (:func:`rotation_text`), ``units`` and where they
+    came from (``given``, ``file``, ``layout`` or ``default``), and ``extra`` (CSV: delimiter,
+    decimal mark)."""
+    return {"layout": f"{fmt.name} ({','.join(fmt.cols)})" if fmt.name != "matrix" else "matrix (m00..m33)",
+            "rotation": rotation_text(fmt), "units": units, "units_from": units_from, **extra}
 
 
 def file_state(path) -> str:
@@ -119,30 +146,43 @@ def file_state(path) -> str:
         return str(getattr(e, "strerror", None) or e)
 
 
+def read_bytes(path) -> bytes:
+    """The bytes of a UTF-8 text file, its byte-order mark dropped, checked as :func:`read_text`
+    checks them (ASCII files, the common case, without decoding them)."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise InputFileError(path, f"cannot read: {e.strerror or e}") from None
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    if data.isascii():
+        bad, what = data.find(b"\x00"), "NUL byte: this is a binary file, not text"
+        if bad < 0:
+            return data
+    else:
+        try:
+            text = data.decode("utf-8")
+            bad = text.find("\x00")
+        except UnicodeDecodeError as e:
+            bad, what = e.start, f"byte 0x{data[e.start]:02x} is not UTF-8 text (save the file as UTF-8)"
+        else:
+            if bad < 0:
+                return data
+            what = "NUL byte: this is a binary file, not text"
+            bad = len(text[:bad].encode())
+    line = data.count(b"\n", 0, bad) + 1
+    col = bad - (data.rfind(b"\n", 0, bad) + 1) + 1
+    raise InputFileError(path, f"column {col}: {what}", line)
+
+
 def read_text(path) -> str:
     """The text of a file read as UTF-8 (a byte-order mark is dropped).
 
     Raises :class:`InputFileError` naming the line and column of the first byte that is not
     UTF-8 (also inside comments), of a NUL byte (a binary file), or when the file cannot be read.
     """
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise InputFileError(path, f"cannot read: {e.strerror or e}") from None
-    try:
-        text = data.decode("utf-8-sig")
-        bad = text.find("\x00")
-    except UnicodeDecodeError as e:
-        bad, what = e.start, f"byte 0x{data[e.start]:02x} is not UTF-8 text (save the file as UTF-8)"
-    else:
-        if bad < 0:
-            return text
-        data, what = text.encode(), "NUL byte: this is a binary file, not text"
-        bad = len(text[:bad].encode())
-    line = data.count(b"\n", 0, bad) + 1
-    col = bad - (data.rfind(b"\n", 0, bad) + 1) + 1
-    raise InputFileError(path, f"column {col}: {what}", line)
+    return read_bytes(path).decode("utf-8")
 
 
 def _is_number(tok: str) -> bool:
@@ -210,9 +250,31 @@ def parse_euler(spec: str, where) -> tuple[str, str]:
     return seq, parts[1].lower()[:3]
 
 
+def _rotation_layouts(cols: list) -> list:
+    """The rotation layouts whose columns all appear in ``cols``: ``[(name, columns)]``, one per
+    distinct set of rotation columns (also roll/pitch/yaw without a unit, and four quaternion
+    columns of unknown order, which are refused on their own)."""
+    have, found = set(cols), []
+    for f in POSE_FORMATS:
+        rot = tuple(c for c in f.cols if c not in ("x", "y", "z"))
+        if set(rot) <= have and all(set(rot) != set(r) for _, r in found):
+            found.append((f.name, rot))
+    if {"roll", "pitch", "yaw"} <= have:
+        found.append(("roll, pitch, yaw", ("roll", "pitch", "yaw")))
+    quat = tuple(c for c in cols if _AMBIGUOUS_QUAT.match(c))
+    if len(quat) == 4:
+        found.append(("quaternion of unknown order", quat))
+    return found
+
+
 def _choose_format(cols: list, path, line, euler) -> PoseFormat:
     """The pose format a header (lower-case names) or a pose mapping's keys select."""
     have = set(cols)
+    layouts = _rotation_layouts(cols)
+    if len(layouts) > 1 and {"x", "y", "z"} <= have:
+        named = " and ".join(f"{name} ({','.join(c)})" for name, c in layouts)
+        raise InputFileError(path, f"header names {len(layouts)} rotation layouts: {named}; keep the columns of one "
+                                   "(or rename the others) so that the rotation is read one way", line)
     for f in POSE_FORMATS:
         if set(f.cols) <= have:
             if f.name == "euler":
@@ -233,15 +295,20 @@ def _choose_format(cols: list, path, line, euler) -> PoseFormat:
     raise InputFileError(path, f"header {','.join(cols)} names no known pose layout: {_KNOWN}", line)
 
 
-def _scan_head(text: str):
-    """Line number, text and end offset of the first row with content; directives before it."""
-    pos, lineno, found = 0, 0, {}
+def _scan_head(text, start: int = 0):
+    """Line number (counted from ``start``), text and start and end offsets of the first row with
+    content at or after ``start``; the directives of the comment lines before it.  ``text`` is a
+    str or UTF-8 bytes (the row is returned as a str)."""
+    nl = "\n" if isinstance(text, str) else b"\n"
+    pos, lineno, found = start, 0, {}
     n = len(text)
     while pos < n:
-        end = text.find("\n", pos)
+        end = text.find(nl, pos)
         end = n if end < 0 else end
         lineno += 1
         raw = text[pos:end]
+        if not isinstance(raw, str):
+            raw = raw.decode("utf-8")
         s, _, comment = raw.partition("#")
         if s.strip():
             return lineno, s.strip(), pos, end + 1, found
@@ -251,52 +318,110 @@ def _scan_head(text: str):
     return None, None, n, n, found
 
 
-def _slow_rows(body: str, first_line: int, width: int, usecols: list, names: list, path, id_col):
+#: The field separators of a CSV file, as named in messages and in a result's ``inputs``.
+DELIMITERS = {",": "comma", ";": "semicolon", "\t": "tab", None: "whitespace"}
+
+
+def _delimiter(row: str):
+    """The field separator of a header or first row: ``;``, tab, ``,`` or None (runs of spaces).
+    A comma separates fields unless a field it delimits holds spaces (``1,5 2,5``: whitespace-
+    separated numbers with decimal commas)."""
+    if ";" in row:
+        return ";"
+    if "\t" in row:
+        return "\t"
+    if "," in row and not any(len(t.split()) > 1 for t in row.split(",")):
+        return ","
+    return None
+
+
+def _split(s: str, delim) -> list:
+    """The fields of one line (quotes allowed with a delimiter; stripped)."""
+    if delim is None:
+        return s.split()
+    return [t.strip() for t in next(csv.reader([s], delimiter=delim, skipinitialspace=True))]
+
+
+def _field(tok: str, decimal_comma: bool) -> str:
+    return tok.replace(",", ".") if decimal_comma else tok
+
+
+_COMMA_TO_DOT = bytes.maketrans(b",", b".")
+
+
+def _slow_rows(data: bytes, start: int, first_line: int, width: int, usecols: list, names: list, path, id_col,
+               delim, decimal_comma):
     """The exact line-by-line parser: a table of the used columns, the line numbers, the ids.
 
-    Raises at the first line with a wrong column count or a token that is not a finite number.
-    """
+    Raises at the first line with a wrong column count or a token that is not a finite number
+    (shown as written, decimal comma and all)."""
     table, lines, ids = [], [], []
-    for k, raw in enumerate(body.splitlines()):
+    for k, raw in enumerate(data[start:].decode("utf-8").splitlines()):
         lineno = first_line + k
         s = raw.split("#", 1)[0].strip()
         if not s:
             continue
-        row = next(csv.reader([s], skipinitialspace=True))
+        row = _split(s, delim)
         if len(row) != width:
-            raise InputFileError(path, f"expected {width} columns, found {len(row)}", lineno)
-        table.append([_number(row[c], path, lineno, names[c]) for c in usecols])
+            sep = "" if delim == "," else f" ({DELIMITERS[delim]}-separated, as the first row)"
+            raise InputFileError(path, f"expected {width} columns{sep}, found {len(row)}", lineno)
+        vals = []
+        for c in usecols:
+            tok = row[c]
+            if decimal_comma and "," in tok and "." in tok:
+                raise InputFileError(path, f"column {names[c]!r}: {_show(tok)} has both a decimal comma and a point "
+                                           "(thousands separators are not read)", lineno)
+            try:
+                vals.append(_number(_field(tok, decimal_comma), path, lineno, names[c]))
+            except InputFileError:
+                _number(tok, path, lineno, names[c])     # names the token as written
+                raise
+        table.append(vals)
         lines.append(lineno)
         if id_col is not None:
             ids.append(row[id_col].strip())
     return np.array(table, dtype=float).reshape(-1, len(usecols)), lines, ids
 
 
-def _fast_rows(body: str, width: int, usecols: list, all_numeric: bool):
-    """The table of the used columns in one vectorized pass (``numpy.loadtxt``, which checks that
-    every row has the same number of columns), or None when the body needs the exact parser:
-    comments, quotes, blank lines, a non-numeric column, a wrong column count, a bad number."""
-    if not all_numeric or not body or "#" in body or '"' in body:
-        return None
-    n_lines = body.count("\n") + (not body.endswith("\n"))
+def _content_lines(data: bytes, start: int, first_line: int) -> list:
+    """The line numbers of the rows with content (not blank, not only a comment) from ``start``."""
+    return [first_line + k for k, raw in enumerate(data[start:].split(b"\n")) if raw.split(b"#", 1)[0].strip()]
+
+
+def _fast_rows(data: bytes, start: int, first_line: int, width: int, delim, decimal_comma: bool):
+    """The table of all ``width`` columns and its line numbers in one vectorized pass
+    (``numpy.loadtxt`` over the file's bytes, no Python object per row), or None when the body
+    needs the exact parser (a non-numeric field, a wrong column count, a bad number)."""
+    if decimal_comma:
+        buf = io.BytesIO(data[start:].translate(_COMMA_TO_DOT))
+    else:
+        buf = io.BytesIO(data)          # shares the bytes: no copy
+        buf.seek(start)
     try:
-        a = np.loadtxt(io.StringIO(body), delimiter=",", dtype=float, ndmin=2)
+        a = np.loadtxt(io.TextIOWrapper(buf, encoding="utf-8"), delimiter=delim, comments="#",
+                       quotechar='"' if delim is not None else None, dtype=float, ndmin=2)
     except ValueError:
         return None
-    if a.shape != (n_lines, width) or not np.isfinite(a[:, usecols]).all():
+    del buf
+    if a.shape[1] != width or not np.isfinite(a).all():
         return None
-    return a[:, usecols]
+    n_lines = data.count(b"\n", start) + (len(data) > start and not data.endswith(b"\n"))
+    if len(a) == n_lines:
+        return a, range(first_line, first_line + n_lines)
+    lines = _content_lines(data, start, first_line)     # comments or blank lines between rows
+    return (a, lines) if len(lines) == len(a) else None
 
 
 def _read_csv(path: Path, euler=None) -> tuple:
-    text = read_text(path)
-    note = _progress.note(f"reading {path.name}", large=len(text) >= PROGRESS_BYTES, overwrite=True)
+    data = read_bytes(path)
+    note = _progress.note(f"reading {path.name}", large=len(data) >= PROGRESS_BYTES, overwrite=True)
     note("parsing")
-    head_line, head, head_start, body_start, found = _scan_head(text)
+    head_line, head, head_start, body_start, found = _scan_head(data)
     if head is None:
         raise InputFileError(path, "no poses found (the file is empty or all comments)")
-    first = [c.strip().lower() for c in next(csv.reader([head], skipinitialspace=True))]
-    numeric = [_is_number(c) for c in first]
+    delim = _delimiter(head)
+    first = [c.lower() for c in _split(head, delim)]
+    numeric = [_is_number(_field(c, delim != ",")) for c in first]
     if any(numeric) and not all(numeric):
         bad = next(c for c, ok in zip(first, numeric) if not ok)
         raise InputFileError(path, f"the first row holds numbers, so it is data, not a header, but {bad!r} is not "
@@ -308,7 +433,7 @@ def _read_csv(path: Path, euler=None) -> tuple:
             raise InputFileError(path, f"header names column {dup!r} twice", head_line)
         fmt = _choose_format(header, path, head_line, euler or found.get("euler"))
         names = header
-        body, body_line = text[body_start:], head_line + 1
+        body_line = head_line + 1
         width = len(header)
     else:
         if len(first) != 16:
@@ -317,19 +442,23 @@ def _read_csv(path: Path, euler=None) -> tuple:
             raise InputFileError(path, f"a CSV without header must have 16 numbers per row (row-major 4x4), found "
                                        f"{len(first)}; {hint}", head_line)
         fmt, names, width = _FORMATS["matrix"], [f"column {k + 1}" for k in range(16)], 16
-        body, body_line = text[head_start:], head_line
+        body_start, body_line = head_start, head_line
+    # a decimal comma: a comma inside the fields of the first data row (never with comma-separated fields)
+    _, row, _, _, _ = _scan_head(data, body_start)
+    decimal_comma = delim != "," and row is not None and "," in row
     usecols = [names.index(c) for c in fmt.cols] if header is not None else list(range(16))
     stamp_col = next((header.index(c) for c in STAMP_COLS if header and c in header), None)
     id_col = next((header.index(c) for c in ID_COLS if header and c in header), None)
     if stamp_col is not None:
         usecols.append(stamp_col)
-    del text
-    table = _fast_rows(body, width, usecols, id_col is None)
-    if table is not None:
-        lines = range(body_line, body_line + len(table))
+    fast = _fast_rows(data, body_start, body_line, width, delim, decimal_comma) if id_col is None and row else None
+    if fast is not None:
+        table, lines = fast[0][:, usecols], fast[1]
         ids = []
     else:
-        table, lines, ids = _slow_rows(body, body_line, width, usecols, names, path, id_col)
+        table, lines, ids = _slow_rows(data, body_start, body_line, width, usecols, names, path, id_col, delim,
+                                       decimal_comma)
+    del data, fast
     if len(table) == 0:
         raise InputFileError(path, "the header is not followed by any pose row", head_line)
     note(f"{len(table)} rows parsed")
@@ -337,7 +466,8 @@ def _read_csv(path: Path, euler=None) -> tuple:
     stamps = table[:, -1].copy() if stamp_col is not None else None
     T = _rows_to_poses(table[:, :len(fmt.cols)], fmt, names_used, path, lines)
     note("done")
-    return T, lines, stamps, ids, fmt, found.get("units")
+    how = {"delimiter": DELIMITERS[delim], "decimal": "comma" if decimal_comma else "point"}
+    return T, lines, stamps, ids, fmt, found.get("units"), how
 
 
 def _rows_to_poses(a: np.ndarray, fmt: PoseFormat, names: list, path, lines) -> np.ndarray:
@@ -500,11 +630,11 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
         raise InputFileError(str(path)[:200], {"missing": "no such file", "dir": "is a directory, expected a pose file",
                                                "other": "is not a regular file"}.get(state, state))
     suffix = path.suffix.lower()
-    stamps, ids, file_units = None, [], None
+    stamps, ids, file_units, how = None, [], None, {}
     if suffix in (".json", ".yaml", ".yml"):
         T, lines, file_units, stamps, ids, fmt = _read_structured(path, euler)
     elif suffix in (".csv", ".txt"):
-        T, lines, stamps, ids, fmt, file_units = _read_csv(path, euler)
+        T, lines, stamps, ids, fmt, file_units, how = _read_csv(path, euler)
     else:
         raise InputFileError(path, f"unknown pose file type {suffix!r}; use .csv, .json, .yaml or .yml")
     file_units = _check_units(path, file_units, "the file's units")
@@ -512,6 +642,7 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
     if units is not None and file_units is not None and units != file_units:
         raise InputFileError(path, f"the file says units {file_units!r} but {units!r} was requested")
     u = units or file_units or fmt.units or "m"
+    units_from = "given" if units else "file" if file_units else "layout" if fmt.units else "default"
     T[:, :3, 3] *= UNITS[u]
     try:
         T = se3.check_poses(T, name, orthonormalize=orthonormalize)
@@ -527,7 +658,7 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
             where = lines[k] if isinstance(lines[k], int) else None
             raise InputFileError(path, f"stamp {stamps[k]:g} is not in seconds (beyond {MAX_STAMP:g} s; "
                                        "nanoseconds?)", where)
-    return PoseFile(str(path), T, u, lines, stamps, ids or None, fmt.name)
+    return PoseFile(str(path), T, u, lines, stamps, ids or None, fmt.name, describe(fmt, u, units_from, **how))
 
 
 #: Largest plausible stamp in seconds (about 3000 years after 1970; ns stamps are beyond it).

@@ -495,6 +495,9 @@ def _check_result(data) -> dict:
     if data.get("inputs") is not None:
         for k, v in _map(data["inputs"], "inputs").items():
             _str(v, f"inputs.{k}", max_len=10_000)
+            if k in ("robot_units", "sensor_units") and not set(v.split(",")) <= {"m", "mm"}:
+                # how a pose file was read (handeye.io.stations.read_as): the units it was read in
+                raise _Bad(f"inputs.{k}", f"{v!r:.40}; expected 'm' or 'mm'")
     if "uncertainty" in data:
         _uncertainty(data["uncertainty"])
     if "outliers" in data:

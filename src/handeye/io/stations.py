@@ -23,14 +23,50 @@ NAMES = {"robot": "base_T_gripper", "sensor": "cam_T_target"}
 class LoadedStations:
     """Station poses (metres) ready for :func:`handeye.calibrate`, with their provenance.
 
-    ``inputs`` names the files, bag and streams read; ``extra`` holds result sections produced
-    while loading (``frame_names`` from a bag, ``timesync`` from time alignment).
+    ``inputs`` names the files, bag and streams read, and how each pose file was read
+    (``robot_layout``, ``robot_rotation``, ``robot_units``, ... :func:`read_as`); ``extra`` holds
+    result sections produced while loading (``frame_names`` from a bag, ``timesync`` from time
+    alignment).
     """
 
     base_T_gripper: np.ndarray
     cam_T_target: np.ndarray
     inputs: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
+
+
+#: How a pose file was read, as ``inputs`` keys ``<role>_<key>`` (all strings; see
+#: :func:`handeye.io.poses.describe`).
+READ_AS_KEYS = ("layout", "rotation", "units", "units_from", "delimiter", "decimal", "series", "pairing")
+
+
+def read_as(role: str, how: dict) -> dict:
+    """``inputs`` entries ``<role>_layout``, ``<role>_rotation``, ``<role>_units``, ... of a file
+    read as ``how`` says."""
+    return {f"{role}_{k}": str(how[k]) for k in READ_AS_KEYS if how.get(k) is not None}
+
+
+def input_paths(inputs: dict) -> list:
+    """The files and streams named in ``inputs``, without the entries of :func:`read_as`: what an
+    output must not be written over."""
+    said = {f"{r}_{k}" for r in ("robot", "sensor") for k in READ_AS_KEYS}
+    return [v for k, v in inputs.items() if k not in said]
+
+
+def read_as_text(inputs: dict, role: str) -> str | None:
+    """One line saying how ``role``'s file was read, from a result's ``inputs`` (None if not said)."""
+    g = {k: inputs.get(f"{role}_{k}") for k in READ_AS_KEYS}
+    if g["layout"] is None:
+        return None
+    parts = [f"layout {g['layout']}", g["rotation"]]
+    if g["units"]:
+        parts.append(f"translations in {g['units']}" + (f" ({g['units_from']})" if g["units_from"] else ""))
+    if g["delimiter"]:
+        parts.append(f"{g['delimiter']}-separated, decimal {g['decimal']}")
+    for k in ("series", "pairing"):
+        if g[k]:
+            parts.append(g[k])
+    return f"{role} file {inputs.get(role)}: " + "; ".join(p for p in parts if p)
 
 
 def _stream_spec(frames, topic, role):
@@ -75,7 +111,7 @@ def load_stations(
     :func:`handeye.calibration.closed_form_X`): reading does not calibrate.
     """
     from .bags import read_bag
-    from .trajectories import read_stations, read_trajectory
+    from .trajectories import is_series, pair_series, read_series, read_stations, read_trajectory
 
     if not (sync or bag is not None):
         stray = [k for k, on in (("offset", offset is not None), ("refine_offset", refine_offset),
@@ -118,6 +154,7 @@ def load_stations(
             inputs[role] = str(files[role])
             if sync:
                 streams[role] = read_trajectory(files[role], units=units[role], name=NAMES[role])
+                inputs.update(read_as(role, streams[role].how))
     if sync:
         from ..timesync import synchronize
 
@@ -131,8 +168,23 @@ def load_stations(
                          stations=stations, refine_with_X=refine_offset, solve_X=solve_X if refine_offset else None)
         extra["timesync"] = sy.to_dict()
         return LoadedStations(sy.base_T_gripper, sy.cam_T_target, inputs, extra)
-    G = read_stations(files["robot"], units=units["robot"], name=NAMES["robot"], orthonormalize=orthonormalize)
-    C = read_stations(files["sensor"], units=units["sensor"], name=NAMES["sensor"], orthonormalize=orthonormalize)
+    if is_series(files["robot"]) and is_series(files["sensor"]):
+        # two one-file-per-station series: paired by the station numbers in the file names
+        sr, ss = (read_series(files[r], units=units[r], name=NAMES[r]) for r in ("robot", "sensor"))
+        ir, isn = pair_series(sr, ss, files["robot"], files["sensor"])
+        G, C = sr.poses[ir], ss.poses[isn]
+        for role, s in (("robot", sr), ("sensor", ss)):
+            inputs.update(read_as(role, {**s.how, "pairing": "paired with the other series by station number"}))
+        if orthonormalize:
+            G = se3.check_poses(G, NAMES["robot"], orthonormalize=True)
+            C = se3.check_poses(C, NAMES["sensor"], orthonormalize=True)
+        return LoadedStations(se3.inv(G) if invert_robot else G, se3.inv(C) if invert_sensor else C, inputs, extra)
+    G, how = read_stations(files["robot"], units=units["robot"], name=NAMES["robot"], orthonormalize=orthonormalize,
+                           return_how=True)
+    inputs.update(read_as("robot", how))
+    C, how = read_stations(files["sensor"], units=units["sensor"], name=NAMES["sensor"], orthonormalize=orthonormalize,
+                           return_how=True)
+    inputs.update(read_as("sensor", how))
     if len(G) != len(C):
         raise HandEyeError(f"{files['robot']} has {len(G)} poses but {files['sensor']} has "
                            f"{len(C)}: one robot and one sensor pose per station are needed "

@@ -40,6 +40,7 @@ class Trajectory:
     source: str
     name: str = "poses"
     lines: list = field(default_factory=list)
+    how: dict = field(default_factory=dict)     # how the file was read (handeye.io.poses.describe)
 
     def __len__(self) -> int:
         return len(self.stamps)
@@ -49,7 +50,7 @@ class Trajectory:
         return float(self.stamps[0]), float(self.stamps[-1])
 
 
-def _finish(stamps, poses, path, name, lines, units="m") -> Trajectory:
+def _finish(stamps, poses, path, name, lines, units="m", how=None) -> Trajectory:
     """Validate, sort by time, reject duplicate stamps, scale to metres."""
     stamps = np.asarray(stamps, dtype=float)
     T = np.array(poses, dtype=float)
@@ -82,7 +83,12 @@ def _finish(stamps, poses, path, name, lines, units="m") -> Trajectory:
         k = int(dup[0]) + 1
         raise InputFileError(path, f"{name}: stamp {stamps[k]!r} occurs twice; stamps must be unique",
                              lines[k] if lines and isinstance(lines[k], int) else None)
-    return Trajectory(stamps, T, str(path), name, lines)
+    return Trajectory(stamps, T, str(path), name, lines, dict(how or {}))
+
+
+def _how(layout: str, rotation: str, u: str, given) -> dict:
+    """How a stream file was read (the keys of :func:`handeye.io.poses.describe`)."""
+    return {"layout": layout, "rotation": rotation, "units": u, "units_from": "given" if given else "default"}
 
 
 def _check_units(path, units) -> str:
@@ -137,7 +143,8 @@ def read_tum(path, *, units: str | None = None, name: str = "poses") -> Trajecto
         T = se3.poses_from_quat_rows(a[:, 1:], name)
     except PoseError as e:
         raise InputFileError(path, f"{e.defect}; TUM lines are t x y z qx qy qz qw", lines[e.index]) from None
-    return _finish(a[:, 0], T, path, name, lines, u)
+    return _finish(a[:, 0], T, path, name, lines, u, _how("tum (t,x,y,z,qx,qy,qz,qw)", "quaternion qx, qy, qz, qw "
+                                                          "(scalar last)", u, units))
 
 
 def _is_float(v) -> bool:
@@ -171,16 +178,26 @@ def _visp_rows(data, path) -> np.ndarray:
 
 
 def read_visp(path, *, units: str | None = None, name: str = "poses") -> Trajectory:
-    """Read ViSP pose-vector YAML (``data:`` rows ``[tx, ty, tz, tux, tuy, tuz]``, theta-u in radians)."""
+    """Read ViSP pose-vector YAML (``data:`` rows ``[tx, ty, tz, tux, tuy, tuz]``, theta-u in radians).
+
+    Translations are in metres unless the file says ``units: mm`` (or ``m``) or the caller gives
+    ``units``; a file and a caller that disagree, or units other than ``m`` and ``mm``, are refused.
+    """
     path = Path(path)
     if file_state(path) != "file":
         raise InputFileError(str(path)[:200], "no such file")
-    u = _check_units(path, units)
+    given = _check_units(path, units) if units is not None else None
     from ._yaml import load
 
     doc = load(read_text(path), path)
     if not isinstance(doc, dict) or "data" not in doc:
         raise InputFileError(path, "a ViSP pose-vector file needs a 'data:' key")
+    file_units = doc.get("units")
+    if file_units is not None and (not isinstance(file_units, str) or file_units not in UNITS):
+        raise InputFileError(path, f"units: {file_units!r:.40} not understood; use 'm' or 'mm'")
+    if given is not None and file_units is not None and given != file_units:
+        raise InputFileError(path, f"the file says units {file_units!r} but {given!r} was requested")
+    u = given or file_units or "m"
     data = _visp_rows(doc["data"], path)
     T = se3.make(Rotation.from_rotvec(data[:, 3:]).as_matrix(), data[:, :3])
     stamps = doc.get("stamps")
@@ -192,7 +209,9 @@ def read_visp(path, *, units: str | None = None, name: str = "poses") -> Traject
         if len(stamps) != len(data):
             raise InputFileError(path, f"'stamps' has {len(stamps)} entries for {len(data)} data rows")
         stamps = [_value(v, path, f"stamps[{k}]", "stamp") for k, v in enumerate(stamps)]
-    return _finish(stamps, T, path, name, [f"data row {k}" for k in range(len(data))], u)
+    how = {"layout": "visp pose vector (tx,ty,tz,tux,tuy,tuz)", "rotation": "theta-u (axis times angle), radians",
+           "units": u, "units_from": "given" if given else "file" if file_units else "default"}
+    return _finish(stamps, T, path, name, [f"data row {k}" for k in range(len(data))], u, how)
 
 
 def _natural_key(p: Path):
@@ -226,16 +245,70 @@ def visp_series_files(spec) -> list:
     return files
 
 
-def read_visp_series(spec, *, units: str | None = None, name: str = "poses") -> np.ndarray:
-    """Station poses ``(N, 4, 4)`` from ViSP pose-vector files, one per station (see
-    :func:`visp_series_files`), in the order of their numbers."""
-    poses = []
-    for f in visp_series_files(spec):
+@dataclass
+class Series:
+    """Station poses of a one-file-per-station ViSP series, in the order of the files' numbers."""
+
+    files: list                 # Path per station
+    numbers: list | None        # the station number in each file name (None: not every name has one)
+    poses: np.ndarray           # (N, 4, 4), metres
+    how: dict = field(default_factory=dict)
+
+
+def _station_number(f: Path) -> int | None:
+    nums = re.findall(r"\d+", f.stem)
+    return int(nums[-1]) if nums else None
+
+
+def read_series(spec, *, units: str | None = None, name: str = "poses") -> Series:
+    """A :class:`Series` of ViSP pose-vector files, one pose per file (see :func:`visp_series_files`)."""
+    files = visp_series_files(spec)
+    poses, units_read, how = [], [], {}
+    for f in files:
         traj = read_visp(f, units=units, name=name)
         if len(traj) != 1:
             raise InputFileError(f, f"holds {len(traj)} poses; a one-file-per-station series needs one per file")
         poses.append(traj.poses[0])
-    return np.stack(poses)
+        units_read.append(traj.how["units"])
+        how = traj.how
+    numbers = [_station_number(f) for f in files]
+    how = {**how, "units": ",".join(sorted(set(units_read))), "series": f"{len(files)} files, in the order of the "
+           "station numbers in their names"}
+    return Series(files, numbers if all(n is not None for n in numbers) else None, np.stack(poses), how)
+
+
+def pair_series(robot: Series, sensor: Series, robot_spec, sensor_spec) -> tuple[np.ndarray, np.ndarray]:
+    """The station indices ``(i_robot, i_sensor)`` that pair two series by the station number in
+    their file names (``pose_rPe_3.yaml`` with ``pose_cPo_3.yaml``), in the robot series' order.
+
+    Raises :class:`InputFileError` naming a file without a number, or a file whose number the
+    other series does not have (duplicates are refused by :func:`visp_series_files`)."""
+    for s in (robot, sensor):
+        if s.numbers is None:
+            f = next(f for f in s.files if _station_number(f) is None)
+            raise InputFileError(f, "carries no station number in its name: two ViSP series are paired by the "
+                                    "station number in their file names (pose_rPe_3.yaml with pose_cPo_3.yaml)")
+    at = {n: k for k, n in enumerate(sensor.numbers)}
+    for s, other, spec in ((robot, sensor, sensor_spec), (sensor, robot, robot_spec)):
+        have = set(other.numbers)
+        for f, n in zip(s.files, s.numbers):
+            if n not in have:
+                raise InputFileError(f, f"station {n} has no file in {str(spec)[:200]} (its station numbers: "
+                                        f"{_numbers_text(other.numbers)}); every station needs a robot and a sensor "
+                                        "file with the same number")
+    i_robot = np.arange(len(robot.numbers))
+    return i_robot, np.array([at[n] for n in robot.numbers])
+
+
+def _numbers_text(nums) -> str:
+    s = sorted(nums)
+    return ", ".join(map(str, s)) if len(s) <= 8 else f"{', '.join(map(str, s[:4]))}, ..., {s[-1]}"
+
+
+def read_visp_series(spec, *, units: str | None = None, name: str = "poses") -> np.ndarray:
+    """Station poses ``(N, 4, 4)`` from ViSP pose-vector files, one per station (see
+    :func:`visp_series_files`), in the order of their numbers."""
+    return read_series(spec, units=units, name=name).poses
 
 
 def is_series(path) -> bool:
@@ -286,7 +359,7 @@ def read_trajectory(path, *, units: str | None = None, name: str = "poses", form
     if pf.stamps is None:
         raise InputFileError(path, f"{name}: no 'stamp' column; time alignment needs stamped poses "
                                    "(or give stations, one row per station, without sync=True)")
-    return _finish(pf.stamps, pf.poses, path, name, pf.lines, "m")
+    return _finish(pf.stamps, pf.poses, path, name, pf.lines, "m", pf.how)
 
 
 def write_tum(path, traj: Trajectory) -> None:
@@ -300,15 +373,20 @@ def write_tum(path, traj: Trajectory) -> None:
     atomic_write(path, f"# {traj.name}: timestamp[s] tx ty tz[m] qx qy qz qw\n{body}\n")
 
 
-def read_stations(path, *, units: str | None = None, name: str = "poses", orthonormalize: bool = False) -> np.ndarray:
+def read_stations(path, *, units: str | None = None, name: str = "poses", orthonormalize: bool = False,
+                  return_how: bool = False):
     """Station poses ``(N, 4, 4)`` in metres from any supported file, in file order.
 
     TUM and ViSP pose-vector files are accepted as station lists too (TUM rows in stamp
-    order); everything else goes to :func:`handeye.io.read_poses`.
+    order); everything else goes to :func:`handeye.io.read_poses`.  With ``return_how``, also
+    how the file was read (:func:`handeye.io.poses.describe`: layout, rotation convention, units).
     """
     if is_series(path):
-        return read_visp_series(path, units=units, name=name)
+        s = read_series(path, units=units, name=name)
+        return (s.poses, s.how) if return_how else s.poses
     path = Path(path)
     if file_state(path) == "file" and (_looks_like_tum(path) or _looks_like_visp(path)):
-        return read_trajectory(path, units=units, name=name).poses
-    return read_poses(path, units=units, name=name, orthonormalize=orthonormalize).poses
+        traj = read_trajectory(path, units=units, name=name)
+        return (traj.poses, traj.how) if return_how else traj.poses
+    pf = read_poses(path, units=units, name=name, orthonormalize=orthonormalize)
+    return (pf.poses, pf.how) if return_how else pf.poses
