@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 from .. import se3
 from ..errors import InputFileError, PoseError
 from ..se3 import interpolate  # noqa: F401  (re-exported: handeye.io.interpolate)
-from .poses import MAX_ANGLE, MAX_STAMP, UNITS, _number, _value, file_state, read_poses, read_text
+from .poses import MAX_ANGLE, MAX_STAMP, UNITS, _number, _value, file_state, read_bytes, read_poses, read_text
 
 
 @dataclass
@@ -53,7 +53,7 @@ class Trajectory:
 def _finish(stamps, poses, path, name, lines, units="m", how=None) -> Trajectory:
     """Validate, sort by time, reject duplicate stamps, scale to metres."""
     stamps = np.asarray(stamps, dtype=float)
-    T = np.array(poses, dtype=float)
+    T = np.asarray(poses, dtype=float)
     if len(stamps) == 0:
         raise InputFileError(path, f"{name}: no poses found")
 
@@ -68,16 +68,19 @@ def _finish(stamps, poses, path, name, lines, units="m", how=None) -> Trajectory
         k = int(np.argmax(bad))
         why = "is not finite" if not np.isfinite(stamps[k]) else f"is not in seconds (beyond {MAX_STAMP:g} s; nanoseconds?)"
         raise InputFileError(path, f"{label(k)}{name}: stamp {stamps[k]} {why}", line(k))
-    T[:, :3, 3] *= UNITS[units]
+    if units != "m":
+        T = T.copy()
+        T[:, :3, 3] *= UNITS[units]
     try:
-        T = se3.check_poses(T, name)
+        T = se3.check_poses(T, name)            # a checked copy
     except PoseError as e:
         k = e.index if isinstance(e.index, int) else None
         raise InputFileError(path, f"{label(k) if k is not None else ''}{name}: {e.defect}",
                              line(k) if k is not None else None) from None
-    order = np.argsort(stamps, kind="stable")
-    stamps, T = stamps[order], T[order]
-    lines = [lines[k] for k in order] if lines else []
+    if not (np.diff(stamps) > 0).all():          # sorted already (the common case): no reordered copies
+        order = np.argsort(stamps, kind="stable")
+        stamps, T = stamps[order], T[order]
+        lines = [lines[k] for k in order] if lines else []
     dup = np.flatnonzero(np.diff(stamps) <= 0)
     if dup.size:
         k = int(dup[0]) + 1
@@ -101,27 +104,21 @@ def _check_units(path, units) -> str:
 TUM_COLS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 
 
-def _tum_table(text: str, path):
-    """Rows of 8 finite numbers and their line numbers: one vectorized pass when the body has no
-    comments, commas or blank lines, else (or to name a bad line) the exact line parser."""
-    import io
+def _tum_table(data: bytes, path):
+    """Rows of 8 finite numbers and their line numbers: one vectorized pass over the file's bytes
+    (:func:`handeye.io.poses._fast_rows`) when the fields are separated by whitespace, else (or to
+    name a bad line) the exact line parser."""
+    from .poses import _fast_rows, _scan_head
 
-    from .poses import _scan_head
-
-    first, _, start, _, _ = _scan_head(text)
+    first, _, start, _, _ = _scan_head(data)
     if first is None:
         raise InputFileError(path, "no poses found (the file is empty or all comments)")
-    body = text[start:]
-    if "#" not in body and "," not in body and "\n\n" not in body.rstrip("\n"):
-        try:
-            a = np.loadtxt(io.StringIO(body), dtype=float, ndmin=2)
-        except ValueError:
-            a = None
-        if a is not None and a.shape[1] == 8 and np.isfinite(a).all() and \
-                len(a) == body.rstrip("\n").count("\n") + 1:
-            return a, range(first, first + len(a))
+    if b"," not in data[start:]:
+        fast = _fast_rows(data, start, first, 8, None, False)
+        if fast is not None:
+            return fast
     rows, lines = [], []
-    for lineno, raw in enumerate(body.splitlines(), first):
+    for lineno, raw in enumerate(data[start:].decode("utf-8").splitlines(), first):
         s = raw.split("#", 1)[0].replace(",", " ").split()
         if not s:
             continue
@@ -129,7 +126,7 @@ def _tum_table(text: str, path):
             raise InputFileError(path, f"a TUM line has 8 numbers (t x y z qx qy qz qw), found {len(s)}", lineno)
         rows.append([_number(v, path, lineno, c) for v, c in zip(s, TUM_COLS)])
         lines.append(lineno)
-    return np.array(rows, dtype=float), lines
+    return np.array(rows, dtype=float).reshape(-1, 8), lines
 
 
 def read_tum(path, *, units: str | None = None, name: str = "poses") -> Trajectory:
@@ -138,7 +135,7 @@ def read_tum(path, *, units: str | None = None, name: str = "poses") -> Trajecto
     if file_state(path) != "file":
         raise InputFileError(str(path)[:200], "no such file")
     u = _check_units(path, units)
-    a, lines = _tum_table(read_text(path), path)
+    a, lines = _tum_table(read_bytes(path), path)
     try:
         T = se3.poses_from_quat_rows(a[:, 1:], name)
     except PoseError as e:
@@ -317,10 +314,21 @@ def is_series(path) -> bool:
     return state == "dir" or (state == "missing" and any(ch in str(path) for ch in "*?["))
 
 
+def _head(path: Path, n: int) -> str:
+    """The first ``n`` bytes of a file as text, to tell its format (the file is read and checked
+    in full by its reader)."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(n)
+    except OSError as e:
+        raise InputFileError(path, f"cannot read: {e.strerror or e}") from None
+    return data.decode("utf-8", errors="replace").lstrip("\ufeff")
+
+
 def _looks_like_visp(path: Path) -> bool:
     if path.suffix.lower() not in (".yaml", ".yml"):
         return False
-    head = read_text(path)[:4000]
+    head = _head(path, 4000)
     return any(line.startswith("data:") for line in head.splitlines()) and "poses:" not in head
 
 
@@ -331,7 +339,7 @@ def _looks_like_tum(path: Path) -> bool:
         return False
     from .poses import _scan_head
 
-    _, first, _, _, _ = _scan_head(read_text(path)[:100_000])
+    _, first, _, _, _ = _scan_head(_head(path, 100_000))
     s = (first or "").split()
     return len(s) == 8 and all(_is_float(v) for v in s)
 
