@@ -378,3 +378,36 @@ def test_visp_series_with_a_repeated_number_is_refused(tmp_path):
     _series(tmp_path / "c", "cPo", st.cam_T_target, [0, 1, 2, 3, 4, "04"])
     with pytest.raises(InputFileError, match=r"files pose_cPo_0?4\.yaml, pose_cPo_0?4\.yaml carry the same station number"):
         load_stations(tmp_path / "r", tmp_path / "c")
+
+
+# ---- structured pose files: the one-pass table and the exact checks agree ------------------------
+
+def test_json_poses_in_one_pass_and_a_bad_value_still_named(tmp_path):
+    import json
+
+    from handeye.io import read_poses
+
+    st = _stations(8)
+    keys = ("X", "y", "z", "qx", "qy", "qz", "qw", "stamp")
+    a = np.column_stack([st.base_T_gripper[:, :3, 3], se3.quat_from_matrix(st.base_T_gripper[:, :3, :3]),
+                         np.arange(8.0)])
+    poses = [dict(zip(keys, map(float, r))) for r in a]
+    p = tmp_path / "r.json"
+    p.write_text(json.dumps({"poses": poses}))
+    pf = read_poses(p)
+    assert np.abs(pf.poses - st.base_T_gripper).max() < 1e-12 and pf.stamps.tolist() == list(range(8))
+    # the same numbers in YAML, one written as YAML 1.1 reads as a string (1e-05): the exact path
+    y = tmp_path / "r.yaml"
+    poses[2]["z"] = 1e-05
+    y.write_text("poses:\n" + "".join("  - {" + ", ".join(f"{k}: {v!r}" for k, v in q.items()) + "}\n" for q in poses))
+    assert np.abs(read_poses(y).poses[2, 2, 3] - 1e-05) < 1e-18
+    qx = poses[5]["qx"]
+    for bad, msg in ((repr(qx), None), (True, r"pose 5, key 'qx': True is not a number"),
+                     (float("nan"), r"pose 5, key 'qx': nan is not a finite number")):
+        poses[5]["qx"] = bad
+        p.write_text(json.dumps({"poses": poses}))
+        if msg is None:                 # a number written as a string is read, as it always was
+            assert read_poses(p).poses[5, 0, 0] == pytest.approx(st.base_T_gripper[5, 0, 0], abs=1e-12)
+            continue
+        with pytest.raises(InputFileError, match=msg):
+            read_poses(p)

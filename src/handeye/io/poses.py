@@ -544,6 +544,36 @@ def _numbers(m, path, where: str) -> list:
     return flat
 
 
+def _fast_mappings(data: list, fmt: PoseFormat):
+    """``(table, stamps, ids)`` of pose mappings that all have pose 0's keys and plain numbers
+    (int or float, finite) under the layout's keys, in one pass without a check per value; None
+    when any pose needs the exact per-value checks of :func:`_read_structured` (to name it)."""
+    import itertools
+    import operator
+
+    first = data[0]
+    low = {str(k).lower(): k for k in first}
+    if len(low) != len(first):
+        return None
+    keys = first.keys()
+    if not all(type(p) is dict and p.keys() == keys for p in data):
+        return None
+    st = next((c for c in STAMP_COLS if c in low), None)
+    want = [low[c] for c in fmt.cols] + ([low[st]] if st else [])
+    rows = list(map(operator.itemgetter(*want), data))
+    if not set(map(type, itertools.chain.from_iterable(rows))) <= {int, float}:
+        return None                     # bool, strings (YAML 1.1 reads 1e-05 as one), lists, None...
+    try:
+        a = np.array(rows, dtype=float)
+    except OverflowError:
+        return None
+    del rows
+    if not np.isfinite(a).all():
+        return None
+    ids = [str(p[low["id"]]) for p in data] if "id" in low else []
+    return a[:, :len(fmt.cols)], (a[:, -1].copy() if st else None), ids
+
+
 def _read_structured(path: Path, euler=None) -> tuple:
     data = load_structured(path)
     units = None
@@ -563,6 +593,11 @@ def _read_structured(path: Path, euler=None) -> tuple:
     if isinstance(first, dict) and "matrix" not in first:
         keys = [str(k).lower() for k in first]
         fmt = _choose_format(keys, f"{path} (pose 0)", None, euler)
+    fast = _fast_mappings(data, fmt) if fmt is not None else None
+    if fast is not None:
+        a, stamps, ids = fast
+        lines = [f"pose {k}" for k in range(len(a))]
+        return _rows_to_poses(a, fmt, list(fmt.cols), path, lines), lines, units, stamps, ids, fmt
     rows, stamps, ids = [], [], []
     for k, p in enumerate(data):
         where = f"pose {k}"
