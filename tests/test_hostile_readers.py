@@ -411,3 +411,47 @@ def test_json_poses_in_one_pass_and_a_bad_value_still_named(tmp_path):
             continue
         with pytest.raises(InputFileError, match=msg):
             read_poses(p)
+
+
+# ---- bounded memory on large inputs --------------------------------------------------------------
+
+def test_a_large_csv_is_read_without_copies_of_its_text(tmp_path):
+    """The reader holds the file's bytes once and the poses twice (the parsed stack and its checked
+    copy): no str copy of the text, no UCS-4 buffer for the parser (the old peak was 5.7 x the file)."""
+    import os
+    import tracemalloc
+
+    from handeye.io import read_poses
+
+    st = _stations(40_000)
+    p = tmp_path / "robot.csv"
+    _quat_csv(p, st.base_T_gripper)
+    read_poses(p)                   # imports and caches outside the measurement
+    tracemalloc.start()
+    try:
+        pf = read_poses(p)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert np.abs(pf.poses - st.base_T_gripper).max() < 1e-11
+    assert peak < os.path.getsize(p) + 2.2 * pf.poses.nbytes + 2e6, peak
+
+
+def test_released_motion_stacks_are_the_copied_ones_and_formed_again(monkeypatch):
+    from handeye import motions, solve
+
+    st = _stations(3000)
+    m = motions.build(st.base_T_gripper, st.cam_T_target, setup="eye_in_hand", pairing="strided")
+    A0, B0 = m.A.copy(), m.B.copy()
+    copy = m.scaled(0.25)
+    moved = m.scaled(0.25, release=True)
+    assert np.array_equal(copy.A, moved.A) and np.array_equal(copy.B, moved.B)
+    assert "A" not in m._formed                      # handed over, not copied
+    assert np.array_equal(m.A, A0) and np.array_equal(m.B, B0)     # formed again, the same values
+    # calibrate gives the same result whether the stacks are handed over or copied
+    out = []
+    for limit in (0, 10**12):
+        monkeypatch.setattr(solve, "RELEASE_MOTIONS", limit)
+        r = calibrate(st.base_T_gripper[:400], st.cam_T_target[:400], refine=False)
+        out.append((r.X, r.Z, r.residual_rot_deg))
+    assert all(np.array_equal(a, b) for a, b in zip(*out))

@@ -416,7 +416,7 @@ def _fit_stations(G, C, inl, setup, method, pairing, reference, refine, noise, l
     # closed-form scale check
     m = motions.build(Gi, Ci, setup=setup, pairing=pairing, reference=reference, quats=quats)
     # with an unknown sensor scale, robot and sensor translations may differ by any factor
-    X, diag, _ = _solve_axxb(m, None, method, validate=False, check=True, units=not estimate_scale)
+    X, diag, _ = _solve_axxb(m, None, method, validate=False, check=True, units=not estimate_scale, release=True)
     diag.sigma_min_G = diagnostics.sigma_min_G(m.explicit(), X[:3, :3])
     s = 1.0
     if estimate_scale:

@@ -355,26 +355,34 @@ class Motions:
         """``(qa, qb)``: what a solver takes as ``quats=`` instead of converting the matrices."""
         return self.qa, self.qb
 
-    def scaled(self, s) -> "Motions":
+    def scaled(self, s, *, release: bool = False) -> "Motions":
         """The motions (and stations) with translations multiplied by ``s`` (a scalar or one per
         problem, of the batch shape).  The rotations are the same, so their quantities are shared
         both ways: computed on either, they are computed for both.  Motions not yet formed from
-        the stations are formed, when read, from the scaled stations."""
+        the stations are formed, when read, from the scaled stations.
+
+        ``release``: the stacks this instance formed from its stations are handed to the scaled
+        copy and scaled in place instead of copied (they are formed again, with the same values,
+        if this instance is read again): one set of motion stacks in memory, not two."""
         s = np.asarray(s, dtype=float)
 
-        def scale(T):
+        def scale(T, own=False):
             if T is None:
                 return None
-            out = np.array(T, dtype=float)
+            out = T if own else np.array(T, dtype=float)
             t = out[..., :3, 3]
             t *= s.reshape(s.shape + (1,) * (t.ndim - s.ndim))
             return out
 
         # stacks given or already formed are scaled; the others are formed, when read, from the
         # scaled stations
-        A = self._A if self._A is not None else self._formed.get("A")
-        B = self._B if self._B is not None else self._formed.get("B")
-        return Motions(scale(A), scale(B), self._pairs, scale(self.robot), scale(self.sensor), self.setup,
+        own = release and self._A is None and "A" in self._formed
+        if own:
+            A, B = self._formed.pop("A"), self._formed.pop("B")
+        else:
+            A = self._A if self._A is not None else self._formed.get("A")
+            B = self._B if self._B is not None else self._formed.get("B")
+        return Motions(scale(A, own), scale(B, own), self._pairs, scale(self.robot), scale(self.sensor), self.setup,
                        all_pairs=self.all_pairs, _cache=self._cache)
 
     def take(self, keep) -> "Motions":

@@ -185,7 +185,7 @@ def solve_axxb(A, B=None, *, method: str = DEFAULT_METHOD, check: bool = True, r
                                warnings=list(diag.warnings) if diag is not None else [])
 
 
-def _solve_axxb(A, B, method: str, *, validate: bool, check: bool, units: bool = True):
+def _solve_axxb(A, B, method: str, *, validate: bool, check: bool, units: bool = True, release: bool = False):
     """:func:`solve_axxb` without emitting warnings: ``(X, motion diagnostics, half-turn status)``.
 
     ``A``: motion stacks with ``B``, or a :class:`handeye.motions.Motions` (``B`` None), whose
@@ -194,6 +194,8 @@ def _solve_axxb(A, B, method: str, *, validate: bool, check: bool, units: bool =
     ``check``: Lemma 2 (the motion diagnostics, None for batches or without ``check``, carry the
     near-degeneracy warnings for the caller to emit or record) and refusing an ambiguous
     half-turn solution.  The half-turn disambiguation itself always runs.
+    ``release``: a Motions built by the caller, whose stacks nobody else holds, hands its stacks of
+    more than :data:`RELEASE_MOTIONS` motions to their scaled copy (:meth:`Motions.scaled`).
     """
     solver = solvers.get(method)
     diag = None
@@ -221,7 +223,8 @@ def _solve_axxb(A, B, method: str, *, validate: bool, check: bool, units: bool =
         else:
             diagnostics.check_motions_batch(ex)
     L = _length_scale_of(m)
-    ms = m.scaled(1.0 / L)
+    # many motions: their stacks move to the scaled copy (m forms them again if read again)
+    ms = m.scaled(1.0 / L, release=release and m.n_motions > RELEASE_MOTIONS)
     X = np.asarray(solver.all_pairs(ms) if station_form else solver(ms.A, ms.B, quats=ms.quats), dtype=float)
     bad = ~np.isfinite(X).all(axis=(-1, -2))
     det = np.linalg.det(X[..., :3, :3])
@@ -231,6 +234,11 @@ def _solve_axxb(A, B, method: str, *, validate: bool, check: bool, units: bool =
             "the data are probably degenerate for this method; try method='zhuang_roth'")
     X, half = _resolve_half_turns(ms, X, strict=check)
     return _scaled(X, L), diag, half
+
+
+#: Above this many motions :func:`_solve_axxb` hands the motion stacks to their scaled copy
+#: instead of copying them (100,000 motions: 26 MB per copy).
+RELEASE_MOTIONS = 100_000
 
 
 def _length_scale_of(m: motions.Motions) -> np.ndarray:
