@@ -106,9 +106,9 @@ TUM_COLS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 
 def _tum_table(data: bytes, path):
     """Rows of 8 finite numbers and their line numbers: one vectorized pass over the file's bytes
-    (:func:`handeye.io.poses._fast_rows`) when the fields are separated by whitespace, else (or to
+    (:func:`handeye.io._text._fast_rows`) when the fields are separated by whitespace, else (or to
     name a bad line) the exact line parser."""
-    from .poses import _fast_rows, _scan_head
+    from ._text import _fast_rows, _scan_head
 
     first, _, start, _, _ = _scan_head(data)
     if first is None:
@@ -337,7 +337,7 @@ def _looks_like_tum(path: Path) -> bool:
         return True
     if path.suffix.lower() != ".txt":
         return False
-    from .poses import _scan_head
+    from ._text import _scan_head
 
     _, first, _, _, _ = _scan_head(_head(path, 100_000))
     s = (first or "").split()
