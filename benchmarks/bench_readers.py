@@ -93,8 +93,8 @@ def main() -> None:
                 for label, src in trees:
                     try:
                         wall, cpu, rss = read_cost(path, src)
-                    except RuntimeError as e:        # refused (an older tree that cannot read the format)
-                        wall = cpu = rss = "refused: " + str(e).strip().splitlines()[-2][-60:]
+                    except RuntimeError:        # refused (an older tree that cannot read the format)
+                        wall = cpu = rss = "refused"
                     out.append([n, fmt, round(mb, 1), label, wall, cpu, rss])
                     print(n, fmt, f"{mb:.1f} MB", label, wall, cpu, rss, flush=True)
                 path.unlink()
