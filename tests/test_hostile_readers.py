@@ -455,3 +455,13 @@ def test_released_motion_stacks_are_the_copied_ones_and_formed_again(monkeypatch
         r = calibrate(st.base_T_gripper[:400], st.cam_T_target[:400], refine=False)
         out.append((r.X, r.Z, r.residual_rot_deg))
     assert all(np.array_equal(a, b) for a, b in zip(*out))
+
+
+def test_an_unknown_header_says_how_its_fields_were_separated(tmp_path):
+    from handeye.io import read_poses
+
+    p = tmp_path / "r.csv"
+    p.write_text("X Y Z A B\n1 2 3 4 5\n")
+    with pytest.raises(InputFileError, match=r"r\.csv:1: header X Y Z A B \(read as whitespace-separated fields\) "
+                                             "names no known pose layout"):
+        read_poses(p)

@@ -185,8 +185,9 @@ def _rotation_layouts(cols: list) -> list:
     return found
 
 
-def _choose_format(cols: list, path, line, euler) -> PoseFormat:
-    """The pose format a header (lower-case names) or a pose mapping's keys select."""
+def _choose_format(cols: list, path, line, euler, shown: str | None = None) -> PoseFormat:
+    """The pose format a header (lower-case names) or a pose mapping's keys select (``shown``: the
+    header as the messages quote it)."""
     have = set(cols)
     layouts = _rotation_layouts(cols)
     if len(layouts) > 1 and {"x", "y", "z"} <= have:
@@ -210,7 +211,7 @@ def _choose_format(cols: list, path, line, euler) -> PoseFormat:
         if {"roll", "pitch", "yaw"} <= have:
             raise InputFileError(path, "roll, pitch, yaw need their unit: name the columns roll_deg,pitch_deg,yaw_deg "
                                        "or roll_rad,pitch_rad,yaw_rad (R = Rz(yaw) Ry(pitch) Rx(roll))", line)
-    raise InputFileError(path, f"header {','.join(cols)} names no known pose layout: {_KNOWN}", line)
+    raise InputFileError(path, f"header {shown or ','.join(cols)} names no known pose layout: {_KNOWN}", line)
 
 
 def _read_csv(path: Path, euler=None) -> tuple:
@@ -232,7 +233,8 @@ def _read_csv(path: Path, euler=None) -> tuple:
         if len(set(header)) != len(header):
             dup = next(c for c in header if header.count(c) > 1)
             raise InputFileError(path, f"header names column {dup!r} twice", head_line)
-        fmt = _choose_format(header, path, head_line, euler or found.get("euler"))
+        shown = None if delim == "," else f"{head} (read as {DELIMITERS[delim]}-separated fields)"
+        fmt = _choose_format(header, path, head_line, euler or found.get("euler"), shown)
         names = header
         body_line = head_line + 1
         width = len(header)
