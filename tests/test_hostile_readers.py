@@ -465,3 +465,20 @@ def test_an_unknown_header_says_how_its_fields_were_separated(tmp_path):
     with pytest.raises(InputFileError, match=r"r\.csv:1: header X Y Z A B \(read as whitespace-separated fields\) "
                                              "names no known pose layout"):
         read_poses(p)
+
+
+def test_streams_and_station_lists_say_how_they_were_read(tmp_path):
+    from handeye.io import read_stations, read_trajectory, write_tum
+    from handeye.io.stations import read_as, read_as_text
+    from handeye.io.trajectories import Trajectory
+
+    st = _stations(6)
+    write_tum(tmp_path / "r.tum", Trajectory(np.arange(6.0), st.base_T_gripper, "r"))
+    traj = read_trajectory(tmp_path / "r.tum", units="m")
+    assert traj.how == {"layout": "tum (t,x,y,z,qx,qy,qz,qw)", "rotation": "quaternion qx, qy, qz, qw (scalar last)",
+                        "units": "m", "units_from": "given"}
+    T, how = read_stations(tmp_path / "r.tum", return_how=True)
+    assert np.abs(T - st.base_T_gripper).max() < 1e-12 and how["units_from"] == "default"
+    line = read_as_text({"robot": "r.tum", **read_as("robot", how)}, "robot")
+    assert line == ("robot file r.tum: layout tum (t,x,y,z,qx,qy,qz,qw); quaternion qx, qy, qz, qw (scalar last); "
+                    "translations in m (default)")
