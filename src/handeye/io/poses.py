@@ -34,8 +34,6 @@ be told (``q0..q3``, or 7 columns without a header) is refused with both orders 
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import re
 from dataclasses import dataclass, field
@@ -46,6 +44,21 @@ import numpy as np
 from .. import _progress, se3
 from ..errors import InputFileError, PoseError
 from ..se3 import QUAT_NORM_TOL  # noqa: F401  (re-exported: the readers' quaternion tolerance)
+from ._text import (  # noqa: F401  (file_state, read_bytes, read_text, finite_number, _number: re-exported)
+    DELIMITERS,
+    _delimiter,
+    _fast_rows,
+    _field,
+    _is_number,
+    _number,
+    _scan_head,
+    _slow_rows,
+    _split,
+    file_state,
+    finite_number,
+    read_bytes,
+    read_text,
+)
 
 UNITS = {"m": 1.0, "mm": 1e-3}
 POSE_COLS = ("x", "y", "z", "qx", "qy", "qz", "qw")
@@ -108,93 +121,38 @@ class PoseFile:
     stamps: np.ndarray | None = None
     ids: list | None = None
     format: str = "xyzw"                   # the row layout (a POSE_FORMATS name)
+    how: dict = field(default_factory=dict)  # how the file was read: :func:`describe`
 
 
-def file_state(path) -> str:
-    """``"file"``, ``"dir"``, ``"missing"``, or the operating system's reason (a name too long...)."""
-    try:
-        p = Path(path)
-        return "file" if p.is_file() else "dir" if p.is_dir() else "missing" if not p.exists() else "other"
-    except (OSError, ValueError) as e:
-        return str(getattr(e, "strerror", None) or e)
+def rotation_text(fmt: PoseFormat) -> str:
+    """How a layout's rotation columns are read, e.g. ``"Euler ZYX (intrinsic, moving axes),
+    degrees: R = Rz(a) Ry(b) Rx(c)"``."""
+    rot = [c for c in fmt.cols if c not in ("x", "y", "z")]
+    if fmt.rotation in ("quat_xyzw", "quat_wxyz"):
+        order = "scalar last" if fmt.rotation == "quat_xyzw" else "scalar first"
+        return f"quaternion {', '.join(rot)} ({order})"
+    if fmt.rotation == "matrix":
+        return "4x4 matrix, row-major"
+    if fmt.rotation == "rotvec":
+        return f"rotation vector {', '.join(rot)} (axis times angle), radians"
+    seq, unit = fmt.euler, {"deg": "degrees", "rad": "radians"}[fmt.unit]
+    factors = [f"R{a.lower()}({c})" for a, c in zip(seq, rot)]
+    kind = "intrinsic, moving axes" if seq.isupper() else "extrinsic, fixed axes"
+    return f"Euler {seq} ({kind}), {unit}: R = {' '.join(factors if seq.isupper() else factors[::-1])}"
 
 
-def read_text(path) -> str:
-    """The text of a file read as UTF-8 (a byte-order mark is dropped).
-
-    Raises :class:`InputFileError` naming the line and column of the first byte that is not
-    UTF-8 (also inside comments), of a NUL byte (a binary file), or when the file cannot be read.
-    """
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise InputFileError(path, f"cannot read: {e.strerror or e}") from None
-    try:
-        text = data.decode("utf-8-sig")
-        bad = text.find("\x00")
-    except UnicodeDecodeError as e:
-        bad, what = e.start, f"byte 0x{data[e.start]:02x} is not UTF-8 text (save the file as UTF-8)"
-    else:
-        if bad < 0:
-            return text
-        data, what = text.encode(), "NUL byte: this is a binary file, not text"
-        bad = len(text[:bad].encode())
-    line = data.count(b"\n", 0, bad) + 1
-    col = bad - (data.rfind(b"\n", 0, bad) + 1) + 1
-    raise InputFileError(path, f"column {col}: {what}", line)
-
-
-def _is_number(tok: str) -> bool:
-    try:
-        float(tok)
-        return True
-    except ValueError:
-        return False
-
-
-def _show(tok: str) -> str:
-    tok = tok.strip()
-    return repr(tok) if len(tok) <= 40 else f"'{tok[:20]}...' ({len(tok)} characters)"
-
-
-def _number(tok: str, path, line, col) -> float:
-    try:
-        v = float(tok)
-    except ValueError:
-        raise InputFileError(path, f"column {col!r}: {_show(tok)} is not a number", line) from None
-    if not np.isfinite(v):
-        raise InputFileError(path, f"column {col!r}: {_show(tok)} is not a finite number", line)
-    return v
-
-
-def finite_number(v, path, label: str) -> float:
-    """A finite float from a parsed value or a text field (bool and other types refused, overflow
-    caught), or an :class:`InputFileError` that starts with ``label`` (where the value stood)."""
-    shown = v.strip() if isinstance(v, str) else v
-    if isinstance(v, str) and v.strip() and _is_number(v):
-        v = float(v)        # YAML 1.1 reads 1e-05 (no dot) as a string; XML fields are text
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputFileError(path, f"{label} {shown!r:.60} is not a number")
-    try:
-        f = float(v)
-    except OverflowError:
-        raise InputFileError(path, f"{label} {str(v)[:20]}... ({len(str(v))} digits) is too large") from None
-    if not np.isfinite(f):
-        raise InputFileError(path, f"{label} {shown!r} is not a finite number")
-    return f
+def describe(fmt: PoseFormat, units: str, units_from: str, **extra) -> dict:
+    """How a pose file was read, as strings (a result's ``inputs``, the command line's summary):
+    ``layout`` (name and columns), ``rotation`` (:func:`rotation_text`), ``units`` and where they
+    came from (``given``, ``file``, ``layout`` or ``default``), and ``extra`` (CSV: delimiter,
+    decimal mark)."""
+    return {"layout": f"{fmt.name} ({','.join(fmt.cols)})" if fmt.name != "matrix" else "matrix (m00..m33)",
+            "rotation": rotation_text(fmt), "units": units, "units_from": units_from, **extra}
 
 
 def _value(v, path, where: str, key) -> float:
     """A number from a parsed JSON/YAML document (:func:`finite_number`)."""
     return finite_number(v, path, f"{where}, {key}:")
-
-
-def _directives(comment: str, found: dict) -> None:
-    """``# units: mm`` and ``# euler: ZYX deg`` lines before the header."""
-    m = re.match(r"^\s*(units|euler)\s*[:=]\s*(.+?)\s*$", comment, re.IGNORECASE)
-    if m:
-        found[m.group(1).lower()] = m.group(2)
 
 
 def parse_euler(spec: str, where) -> tuple[str, str]:
@@ -210,9 +168,32 @@ def parse_euler(spec: str, where) -> tuple[str, str]:
     return seq, parts[1].lower()[:3]
 
 
-def _choose_format(cols: list, path, line, euler) -> PoseFormat:
-    """The pose format a header (lower-case names) or a pose mapping's keys select."""
+def _rotation_layouts(cols: list) -> list:
+    """The rotation layouts whose columns all appear in ``cols``: ``[(name, columns)]``, one per
+    distinct set of rotation columns (also roll/pitch/yaw without a unit, and four quaternion
+    columns of unknown order, which are refused on their own)."""
+    have, found = set(cols), []
+    for f in POSE_FORMATS:
+        rot = tuple(c for c in f.cols if c not in ("x", "y", "z"))
+        if set(rot) <= have and all(set(rot) != set(r) for _, r in found):
+            found.append((f.name, rot))
+    if {"roll", "pitch", "yaw"} <= have:
+        found.append(("roll, pitch, yaw", ("roll", "pitch", "yaw")))
+    quat = tuple(c for c in cols if _AMBIGUOUS_QUAT.match(c))
+    if len(quat) == 4:
+        found.append(("quaternion of unknown order", quat))
+    return found
+
+
+def _choose_format(cols: list, path, line, euler, shown: str | None = None) -> PoseFormat:
+    """The pose format a header (lower-case names) or a pose mapping's keys select (``shown``: the
+    header as the messages quote it)."""
     have = set(cols)
+    layouts = _rotation_layouts(cols)
+    if len(layouts) > 1 and {"x", "y", "z"} <= have:
+        named = " and ".join(f"{name} ({','.join(c)})" for name, c in layouts)
+        raise InputFileError(path, f"header names {len(layouts)} rotation layouts: {named}; keep the columns of one "
+                                   "(or rename the others) so that the rotation is read one way", line)
     for f in POSE_FORMATS:
         if set(f.cols) <= have:
             if f.name == "euler":
@@ -230,73 +211,19 @@ def _choose_format(cols: list, path, line, euler) -> PoseFormat:
         if {"roll", "pitch", "yaw"} <= have:
             raise InputFileError(path, "roll, pitch, yaw need their unit: name the columns roll_deg,pitch_deg,yaw_deg "
                                        "or roll_rad,pitch_rad,yaw_rad (R = Rz(yaw) Ry(pitch) Rx(roll))", line)
-    raise InputFileError(path, f"header {','.join(cols)} names no known pose layout: {_KNOWN}", line)
-
-
-def _scan_head(text: str):
-    """Line number, text and end offset of the first row with content; directives before it."""
-    pos, lineno, found = 0, 0, {}
-    n = len(text)
-    while pos < n:
-        end = text.find("\n", pos)
-        end = n if end < 0 else end
-        lineno += 1
-        raw = text[pos:end]
-        s, _, comment = raw.partition("#")
-        if s.strip():
-            return lineno, s.strip(), pos, end + 1, found
-        if comment:
-            _directives(comment, found)
-        pos = end + 1
-    return None, None, n, n, found
-
-
-def _slow_rows(body: str, first_line: int, width: int, usecols: list, names: list, path, id_col):
-    """The exact line-by-line parser: a table of the used columns, the line numbers, the ids.
-
-    Raises at the first line with a wrong column count or a token that is not a finite number.
-    """
-    table, lines, ids = [], [], []
-    for k, raw in enumerate(body.splitlines()):
-        lineno = first_line + k
-        s = raw.split("#", 1)[0].strip()
-        if not s:
-            continue
-        row = next(csv.reader([s], skipinitialspace=True))
-        if len(row) != width:
-            raise InputFileError(path, f"expected {width} columns, found {len(row)}", lineno)
-        table.append([_number(row[c], path, lineno, names[c]) for c in usecols])
-        lines.append(lineno)
-        if id_col is not None:
-            ids.append(row[id_col].strip())
-    return np.array(table, dtype=float).reshape(-1, len(usecols)), lines, ids
-
-
-def _fast_rows(body: str, width: int, usecols: list, all_numeric: bool):
-    """The table of the used columns in one vectorized pass (``numpy.loadtxt``, which checks that
-    every row has the same number of columns), or None when the body needs the exact parser:
-    comments, quotes, blank lines, a non-numeric column, a wrong column count, a bad number."""
-    if not all_numeric or not body or "#" in body or '"' in body:
-        return None
-    n_lines = body.count("\n") + (not body.endswith("\n"))
-    try:
-        a = np.loadtxt(io.StringIO(body), delimiter=",", dtype=float, ndmin=2)
-    except ValueError:
-        return None
-    if a.shape != (n_lines, width) or not np.isfinite(a[:, usecols]).all():
-        return None
-    return a[:, usecols]
+    raise InputFileError(path, f"header {shown or ','.join(cols)} names no known pose layout: {_KNOWN}", line)
 
 
 def _read_csv(path: Path, euler=None) -> tuple:
-    text = read_text(path)
-    note = _progress.note(f"reading {path.name}", large=len(text) >= PROGRESS_BYTES, overwrite=True)
+    data = read_bytes(path)
+    note = _progress.note(f"reading {path.name}", large=len(data) >= PROGRESS_BYTES, overwrite=True)
     note("parsing")
-    head_line, head, head_start, body_start, found = _scan_head(text)
+    head_line, head, head_start, body_start, found = _scan_head(data)
     if head is None:
         raise InputFileError(path, "no poses found (the file is empty or all comments)")
-    first = [c.strip().lower() for c in next(csv.reader([head], skipinitialspace=True))]
-    numeric = [_is_number(c) for c in first]
+    delim = _delimiter(head)
+    first = [c.lower() for c in _split(head, delim)]
+    numeric = [_is_number(_field(c, delim != ",")) for c in first]
     if any(numeric) and not all(numeric):
         bad = next(c for c, ok in zip(first, numeric) if not ok)
         raise InputFileError(path, f"the first row holds numbers, so it is data, not a header, but {bad!r} is not "
@@ -306,9 +233,10 @@ def _read_csv(path: Path, euler=None) -> tuple:
         if len(set(header)) != len(header):
             dup = next(c for c in header if header.count(c) > 1)
             raise InputFileError(path, f"header names column {dup!r} twice", head_line)
-        fmt = _choose_format(header, path, head_line, euler or found.get("euler"))
+        shown = None if delim == "," else f"{head} (read as {DELIMITERS[delim]}-separated fields)"
+        fmt = _choose_format(header, path, head_line, euler or found.get("euler"), shown)
         names = header
-        body, body_line = text[body_start:], head_line + 1
+        body_line = head_line + 1
         width = len(header)
     else:
         if len(first) != 16:
@@ -317,19 +245,23 @@ def _read_csv(path: Path, euler=None) -> tuple:
             raise InputFileError(path, f"a CSV without header must have 16 numbers per row (row-major 4x4), found "
                                        f"{len(first)}; {hint}", head_line)
         fmt, names, width = _FORMATS["matrix"], [f"column {k + 1}" for k in range(16)], 16
-        body, body_line = text[head_start:], head_line
+        body_start, body_line = head_start, head_line
+    # a decimal comma: a comma inside the fields of the first data row (never with comma-separated fields)
+    _, row, _, _, _ = _scan_head(data, body_start)
+    decimal_comma = delim != "," and row is not None and "," in row
     usecols = [names.index(c) for c in fmt.cols] if header is not None else list(range(16))
     stamp_col = next((header.index(c) for c in STAMP_COLS if header and c in header), None)
     id_col = next((header.index(c) for c in ID_COLS if header and c in header), None)
     if stamp_col is not None:
         usecols.append(stamp_col)
-    del text
-    table = _fast_rows(body, width, usecols, id_col is None)
-    if table is not None:
-        lines = range(body_line, body_line + len(table))
+    fast = _fast_rows(data, body_start, body_line, width, delim, decimal_comma) if id_col is None and row else None
+    if fast is not None:
+        table, lines = fast[0][:, usecols], fast[1]
         ids = []
     else:
-        table, lines, ids = _slow_rows(body, body_line, width, usecols, names, path, id_col)
+        table, lines, ids = _slow_rows(data, body_start, body_line, width, usecols, names, path, id_col, delim,
+                                       decimal_comma)
+    del data, fast
     if len(table) == 0:
         raise InputFileError(path, "the header is not followed by any pose row", head_line)
     note(f"{len(table)} rows parsed")
@@ -337,7 +269,8 @@ def _read_csv(path: Path, euler=None) -> tuple:
     stamps = table[:, -1].copy() if stamp_col is not None else None
     T = _rows_to_poses(table[:, :len(fmt.cols)], fmt, names_used, path, lines)
     note("done")
-    return T, lines, stamps, ids, fmt, found.get("units")
+    how = {"delimiter": DELIMITERS[delim], "decimal": "comma" if decimal_comma else "point"}
+    return T, lines, stamps, ids, fmt, found.get("units"), how
 
 
 def _rows_to_poses(a: np.ndarray, fmt: PoseFormat, names: list, path, lines) -> np.ndarray:
@@ -412,6 +345,36 @@ def _numbers(m, path, where: str) -> list:
     return flat
 
 
+def _fast_mappings(data: list, fmt: PoseFormat):
+    """``(table, stamps, ids)`` of pose mappings that all have pose 0's keys and plain numbers
+    (int or float, finite) under the layout's keys, in one pass without a check per value; None
+    when any pose needs the exact per-value checks of :func:`_read_structured` (to name it)."""
+    import itertools
+    import operator
+
+    first = data[0]
+    low = {str(k).lower(): k for k in first}
+    if len(low) != len(first):
+        return None
+    keys = first.keys()
+    if not all(type(p) is dict and p.keys() == keys for p in data):
+        return None
+    st = next((c for c in STAMP_COLS if c in low), None)
+    want = [low[c] for c in fmt.cols] + ([low[st]] if st else [])
+    rows = list(map(operator.itemgetter(*want), data))
+    if not set(map(type, itertools.chain.from_iterable(rows))) <= {int, float}:
+        return None                     # bool, strings (YAML 1.1 reads 1e-05 as one), lists, None...
+    try:
+        a = np.array(rows, dtype=float)
+    except OverflowError:
+        return None
+    del rows
+    if not np.isfinite(a).all():
+        return None
+    ids = [str(p[low["id"]]) for p in data] if "id" in low else []
+    return a[:, :len(fmt.cols)], (a[:, -1].copy() if st else None), ids
+
+
 def _read_structured(path: Path, euler=None) -> tuple:
     data = load_structured(path)
     units = None
@@ -431,6 +394,11 @@ def _read_structured(path: Path, euler=None) -> tuple:
     if isinstance(first, dict) and "matrix" not in first:
         keys = [str(k).lower() for k in first]
         fmt = _choose_format(keys, f"{path} (pose 0)", None, euler)
+    fast = _fast_mappings(data, fmt) if fmt is not None else None
+    if fast is not None:
+        a, stamps, ids = fast
+        lines = [f"pose {k}" for k in range(len(a))]
+        return _rows_to_poses(a, fmt, list(fmt.cols), path, lines), lines, units, stamps, ids, fmt
     rows, stamps, ids = [], [], []
     for k, p in enumerate(data):
         where = f"pose {k}"
@@ -498,11 +466,11 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
         raise InputFileError(str(path)[:200], {"missing": "no such file", "dir": "is a directory, expected a pose file",
                                                "other": "is not a regular file"}.get(state, state))
     suffix = path.suffix.lower()
-    stamps, ids, file_units = None, [], None
+    stamps, ids, file_units, how = None, [], None, {}
     if suffix in (".json", ".yaml", ".yml"):
         T, lines, file_units, stamps, ids, fmt = _read_structured(path, euler)
     elif suffix in (".csv", ".txt"):
-        T, lines, stamps, ids, fmt, file_units = _read_csv(path, euler)
+        T, lines, stamps, ids, fmt, file_units, how = _read_csv(path, euler)
     else:
         raise InputFileError(path, f"unknown pose file type {suffix!r}; use .csv, .json, .yaml or .yml")
     file_units = _check_units(path, file_units, "the file's units")
@@ -510,6 +478,7 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
     if units is not None and file_units is not None and units != file_units:
         raise InputFileError(path, f"the file says units {file_units!r} but {units!r} was requested")
     u = units or file_units or fmt.units or "m"
+    units_from = "given" if units else "file" if file_units else "layout" if fmt.units else "default"
     T[:, :3, 3] *= UNITS[u]
     try:
         T = se3.check_poses(T, name, orthonormalize=orthonormalize)
@@ -525,7 +494,7 @@ def read_poses(path, *, units: str | None = None, name: str = "poses", orthonorm
             where = lines[k] if isinstance(lines[k], int) else None
             raise InputFileError(path, f"stamp {stamps[k]:g} is not in seconds (beyond {MAX_STAMP:g} s; "
                                        "nanoseconds?)", where)
-    return PoseFile(str(path), T, u, lines, stamps, ids or None, fmt.name)
+    return PoseFile(str(path), T, u, lines, stamps, ids or None, fmt.name, describe(fmt, u, units_from, **how))
 
 
 #: Largest plausible stamp in seconds (about 3000 years after 1970; ns stamps are beyond it).
