@@ -90,7 +90,12 @@ def main(argv=None):
     noise = dict(robot_rot_deg=0.02, robot_trans_mm=0.2, cam_tilt_deg=0.1, cam_roll_deg=0.03, cam_lateral_mm=0.3,
                  cam_depth_mm=1.5, joint_offset_deg=0.03, link_mm=0.3)
     trials, stations = (20, (6, 10)) if args.quick else (args.trials, STATIONS)
+    print("arm with kinematic error + white robot noise + PnP-like camera noise")
     rows, refusals = run(trials, args.seed, stations, noise)
+    # the control: the same cells with the arm exact (white robot noise of the same size instead)
+    white = dict(noise, joint_offset_deg=0.0, link_mm=0.0, robot_rot_deg=0.026, robot_trans_mm=0.39)
+    print("control: exact arm, white robot noise 0.026 deg / 0.39 mm per axis + the same camera noise")
+    rows_w, refusals_w = run(trials, args.seed, stations, white)
     if args.quick:
         return
     header = ["stations", "results", "refused", "bound cov. rot", "bound cov. trans", "ellipsoid cov. rot",
@@ -108,9 +113,19 @@ def main(argv=None):
         "0.93-0.97; standard error about 0.015 at 200 trials.",
         "",
         table(header, rows),
+        "",
+        "Control: the same cells with an exact arm and white robot noise of about the arm error's size "
+        "(0.026 deg / 0.39 mm per axis and station, the arm error of 0.03 deg / 0.57 mm median plus the white noise, independent between stations):",
+        "",
+        table(header, rows_w),
+        "",
+        "Where the first table falls short of the control, the cause is the arm error's dependence on the pose "
+        "(its error is correlated between stations, so it does not average out as white noise does, while the "
+        "bounds shrink with the stations): the kinematic-error issue (25) models it.",
     ]
-    if refusals:
-        md += ["", "Refused:", ""] + [f"- {n} stations: {why}" for n, why in refusals[:20]]
+    for label, refused in (("", refusals), (" (control)", refusals_w)):
+        if refused:
+            md += ["", f"Refused{label}:", ""] + [f"- {n} stations: {why}" for n, why in refused[:20]]
     write_section("coverage", "\n".join(md))
 
 
