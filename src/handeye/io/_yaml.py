@@ -7,6 +7,10 @@ data (a numeric conversion, a dump, the HTML report) then expands.  No file hand
 needs an alias, so they are refused at parse time, with the line and column of the first one.
 Documents without a ``*`` cannot hold an alias and are parsed by libyaml's C loader when it
 is available (fast on large files); the others by the pure-Python loader that refuses them.
+
+A key given twice in one mapping is refused as well (PyYAML keeps the last one silently, so a
+hand-edited or tampered file could say two things and mean the second), with the key and the
+line of its second occurrence.
 """
 
 from __future__ import annotations
@@ -20,8 +24,30 @@ class AliasError(yaml.YAMLError):
     """A YAML alias (``*name``) in a file handeye reads."""
 
 
-class SafeLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses aliases (subclass it to add constructors for a format)."""
+class DuplicateKeyError(yaml.YAMLError):
+    """A key given twice in one YAML mapping of a file handeye reads."""
+
+
+class _UniqueKeys:
+    """Mixin of the loaders: a mapping that names a key twice is refused (line and key)."""
+
+    def construct_mapping(self, node, deep=False):
+        mapping = super().construct_mapping(node, deep=deep)
+        if isinstance(node, yaml.MappingNode) and len(mapping) < len(node.value):
+            seen = set()
+            for key_node, _ in node.value:             # constructed already: cached, cheap
+                key = self.construct_object(key_node, deep=deep)
+                if key in seen:
+                    m = key_node.start_mark
+                    raise DuplicateKeyError(f"line {m.line + 1}, column {m.column + 1}: key {str(key)[:80]!r} is "
+                                            "given twice in one mapping (which one is meant?); keep one")
+                seen.add(key)
+        return mapping
+
+
+class SafeLoader(_UniqueKeys, yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses aliases and repeated keys (subclass it to add
+    constructors for a format)."""
 
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
@@ -33,14 +59,21 @@ class SafeLoader(yaml.SafeLoader):
         return super().compose_node(parent, index)
 
 
+if hasattr(yaml, "CSafeLoader"):
+    class _CSafeLoader(_UniqueKeys, yaml.CSafeLoader):
+        """libyaml's parser with the repeated-key check (a document without ``*`` holds no alias)."""
+else:  # pragma: no cover - PyYAML built without libyaml
+    _CSafeLoader = None
+
+
 def _fast_loader(loader):
-    if loader is not SafeLoader:
+    if loader is not SafeLoader or _CSafeLoader is None:
         return loader
-    return getattr(yaml, "CSafeLoader", SafeLoader)
+    return _CSafeLoader
 
 
 def load(text: str, path=None, *, loader=SafeLoader):
-    """Parse one YAML document with aliases refused.
+    """Parse one YAML document with aliases and repeated keys refused.
 
     A parse error (or an alias) is an :class:`InputFileError` naming ``path`` and the parser's
     line and column (without ``path``: the ``yaml.YAMLError`` itself, for the caller to wrap).  ``loader``: :class:`SafeLoader` or a subclass of it.

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -379,12 +378,14 @@ def _rows_to_poses(a: np.ndarray, fmt: PoseFormat, names: list, path, lines) -> 
 
 
 def load_structured(path: Path):
-    """Parse a JSON (by extension) or YAML file; a parse error names the file (and the parser's
-    line and column)."""
+    """Parse a JSON (by extension) or YAML file; a parse error (or a key given twice in one
+    mapping) names the file (and the parser's line and column)."""
     text = read_text(path)
     try:
         if path.suffix.lower() == ".json":
-            return json.loads(text)
+            from ._json import loads
+
+            return loads(text)
         from ._yaml import load
 
         return load(text, path)

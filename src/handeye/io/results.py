@@ -85,6 +85,15 @@ def write_result(result, path, *, inputs: dict | None = None, extra: dict | None
 
 #: The largest magnitude of any number in a result file (metres, degrees, millimetres...).
 MAX_NUMBER = 1e12
+#: The result-file versions this handeye reads (``handeye_result: 1``); a file of any other
+#: version is refused rather than read by guesswork.
+RESULT_VERSIONS = (1,)
+#: A covariance's asymmetry, and its most negative eigenvalue, relative to its largest entry,
+#: that rounding in a written file can explain.
+COV_TOL = 1e-9
+#: Standard deviations written beside a covariance must match its diagonal to this relative
+#: tolerance (both are written from one matrix, so only an edit can make them disagree).
+STD_RTOL = 1e-6
 
 
 class _Bad(Exception):
@@ -161,6 +170,33 @@ def _matrix(v, f: str, rows: int, cols: int) -> np.ndarray:
     if not isinstance(v, list) or len(v) != rows:
         raise _Bad(f, f"expected {rows} rows of {cols} numbers")
     return np.array([_nums(r, f"{f}[{k}]", cols) for k, r in enumerate(v)])
+
+
+def _version(data: dict, key: str, known: tuple) -> int:
+    """The file's schema version ``data[key]``, one of ``known``."""
+    v = _int(data[key], key, lo=1)
+    if v not in known:
+        raise _Bad(key, f"version {v} is not known (this handeye reads version {', '.join(map(str, known))}); "
+                        "a file from a newer handeye needs that version to read it")
+    return v
+
+
+def _covariance(v, f: str, p: int, *, claimed: bool = True) -> np.ndarray:
+    """A ``p x p`` covariance: finite, symmetric and positive semi-definite (to :data:`COV_TOL`);
+    with ``claimed`` (an uncertainty stated with it) not all zero: a zero covariance claims that
+    the value is exact."""
+    c = _matrix(v, f, p, p)
+    big = float(np.abs(c).max())
+    if claimed and big == 0.0:
+        raise _Bad(f, "all zero: an uncertainty of exactly zero is not a covariance any fit produces")
+    tol = COV_TOL * max(big, 1e-300)
+    if np.abs(c - c.T).max() > tol:
+        i, j = np.unravel_index(int(np.argmax(np.abs(c - c.T))), c.shape)
+        raise _Bad(f, f"not symmetric (entry [{i}][{j}] is {c[i, j]:.6g} but [{j}][{i}] is {c[j, i]:.6g})")
+    lam = np.linalg.eigvalsh(0.5 * (c + c.T))
+    if lam[0] < -tol:
+        raise _Bad(f, f"not positive semi-definite (eigenvalue {lam[0]:.6g}): no variance is negative")
+    return c
 
 
 def _frame(v, f: str) -> str:
@@ -280,12 +316,14 @@ def _uncertainty(v) -> dict:
             continue
         f = f"uncertainty.{key}"
         b = _map(u[key], f)
-        c = _matrix(_need(b, "covariance", f), f"{f}.covariance", 6, 6)
-        tol = 1e-9 * max(float(np.abs(c).max()), 1e-300)
-        if np.abs(c - c.T).max() > tol or np.linalg.eigvalsh(0.5 * (c + c.T))[0] < -tol:
-            raise _Bad(f"{f}.covariance", "not a symmetric positive semi-definite matrix")
-        _nums(_need(b, "std_rotation_deg", f), f"{f}.std_rotation_deg", 3, lo=0.0)
-        _nums(_need(b, "std_translation_mm", f), f"{f}.std_translation_mm", 3, lo=0.0)
+        c = _covariance(_need(b, "covariance", f), f"{f}.covariance", 6)
+        sd = np.sqrt(np.clip(np.diag(c), 0.0, None))
+        for k, want in (("std_rotation_deg", np.degrees(sd[:3])), ("std_translation_mm", 1000.0 * sd[3:])):
+            got = np.array(_nums(_need(b, k, f), f"{f}.{k}", 3, lo=0.0), dtype=float)
+            if np.abs(got - want).max() > STD_RTOL * max(float(np.abs(want).max()), 1e-300):
+                i = int(np.argmax(np.abs(got - want)))
+                raise _Bad(f"{f}.{k}", f"[{i}] = {got[i]:.6g} disagrees with the covariance's diagonal "
+                                       f"({want[i]:.6g}): one of them was edited")
         _matrix(_need(b, "interval_rotation_deg", f), f"{f}.interval_rotation_deg", 3, 2)
         _matrix(_need(b, "interval_translation_m", f), f"{f}.interval_translation_m", 3, 2)
         _num(_need(b, "bound_rotation_deg", f), f"{f}.bound_rotation_deg", lo=0.0)
@@ -301,9 +339,9 @@ def _uncertainty(v) -> dict:
         if nm.get("sigmas") is not None:
             for k, v in _map(nm["sigmas"], "uncertainty.noise_model.sigmas").items():
                 _num(v, f"uncertainty.noise_model.sigmas.{k}", lo=0.0)
-        for k in ("robot_cov", "sensor_cov"):
+        for k in ("robot_cov", "sensor_cov"):        # a given noise: zero for a noise-free side
             if nm.get(k) is not None:
-                _matrix(nm[k], f"uncertainty.noise_model.{k}", 6, 6)
+                _covariance(nm[k], f"uncertainty.noise_model.{k}", 6, claimed=False)
         dofs = {"dof": nm.get("dof")}
         if nm.get("dof_effective") is not None:
             dofs.update({f"dof_effective.{k}": v for k, v in _map(nm["dof_effective"],
@@ -446,7 +484,9 @@ def _given(v) -> None:
         raise _Bad("given.frame", f"{g['frame']!r}; expected 'gripper' or 'base'")
     _str(_need(g, "what", "given"), "given.what", max_len=10_000)
     for key in ("axis_X", "axis_Z"):
-        _nums(_need(g, key, "given"), f"given.{key}", 3)
+        norm = float(np.linalg.norm(_nums(_need(g, key, "given"), f"given.{key}", 3)))
+        if abs(norm - 1.0) > 1e-6:
+            raise _Bad(f"given.{key}", f"norm {norm:.6g}; the robot's rotation axis is a unit vector")
     if "off_axis_rms_deg" in g:
         _num(g["off_axis_rms_deg"], "given.off_axis_rms_deg", lo=0.0)
     if "camera_yaw_deg" in g:
@@ -459,7 +499,7 @@ def _check_result(data) -> dict:
     if not isinstance(data, dict) or "handeye_result" not in data:
         raise _Bad("handeye_result", "missing: not a handeye result file")
     out = dict(data)
-    _int(data["handeye_result"], "handeye_result", lo=1)
+    _version(data, "handeye_result", RESULT_VERSIONS)
     setup = _str(_need(data, "setup", ""), "setup")
     if setup not in ("eye_in_hand", "eye_to_hand"):
         raise _Bad("setup", f"{setup!r}; expected 'eye_in_hand' or 'eye_to_hand'")

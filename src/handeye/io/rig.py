@@ -32,10 +32,13 @@ from .atomic import Outputs
 from .exports import (_launch_file, _launch_node, _matrix_rows, _static_args, _text, _urdf_joint, _xml,
                       _xml_head, format_from_path)
 from .poses import load_structured
-from .results import _Bad, _frame, _int, _map, _matrix, _need, _num, _nums, _pose, _str, _uncertainty, check_not_input, dump
+from .results import (_Bad, _covariance, _frame, _int, _map, _matrix, _need, _num, _nums, _pose, _str, _uncertainty,
+                      _version, check_not_input, dump)
 
 #: Export formats of a rig result (every camera's X in one file).
 RIG_FORMATS = ("yaml", "json", "ros2-static", "launch", "urdf", "matrix")
+#: The rig result-file versions this handeye reads (``handeye_rig_result: 1``).
+RIG_RESULT_VERSIONS = (1,)
 #: Most cameras and targets a rig file may hold.
 MAX_NAMES = 1000
 OBS_LAYOUT = "station, camera, target (0-based indices), x, y, z (m), qx, qy, qz, qw"
@@ -159,7 +162,7 @@ def check_rig_result(data, path="<rig result>") -> dict:
 def _check(data) -> dict:
     if not isinstance(data, dict) or "handeye_rig_result" not in data:
         raise _Bad("handeye_rig_result", "missing: not a handeye rig result file")
-    _int(data["handeye_rig_result"], "handeye_rig_result", lo=1)
+    _version(data, "handeye_rig_result", RIG_RESULT_VERSIONS)
     setup = _str(_need(data, "setup", ""), "setup", max_len=100)
     if setup not in ("eye_in_hand", "eye_to_hand"):
         raise _Bad("setup", f"{setup!r}; expected 'eye_in_hand' or 'eye_to_hand'")
@@ -180,10 +183,7 @@ def _check(data) -> dict:
     if "covariance" in data:
         cv = _map(data["covariance"], "covariance")
         p = 6 * (K + T)
-        c = _matrix(_need(cv, "matrix", "covariance"), "covariance.matrix", p, p)
-        tol = 1e-9 * max(float(np.abs(c).max()), 1e-300)
-        if np.abs(c - c.T).max() > tol or np.linalg.eigvalsh(0.5 * (c + c.T))[0] < -tol:
-            raise _Bad("covariance.matrix", "not a symmetric positive semi-definite matrix")
+        _covariance(_need(cv, "matrix", "covariance"), "covariance.matrix", p)
     if "observations" in data:
         rows = _need(_map(data["observations"], "observations"), "rows", "observations")
         if not isinstance(rows, list) or len(rows) > 10_000_000:

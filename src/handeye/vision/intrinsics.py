@@ -263,7 +263,9 @@ def read_intrinsics(path) -> Intrinsics:
     if path.suffix.lower() == ".xml" or text.lstrip().startswith("<"):
         return read_visp_camera_xml(path, text)
     try:
-        data = json.loads(text) if path.suffix.lower() == ".json" else _opencv_yaml_load(text)
+        from ..io._json import loads
+
+        data = loads(text) if path.suffix.lower() == ".json" else _opencv_yaml_load(text)
     except Exception as e:
         raise InputFileError(path, f"cannot parse: {e}") from None
     if not isinstance(data, dict):
