@@ -1463,6 +1463,8 @@ class Drift:
                          + ", translation [mm] " + " ".join(f"{v:.3f}" for v in 1000 * np.asarray(d[3:])))
             if b.get("given_directions"):
                 lines.append(f"  {6 - b['dof']} direction(s) {b['given_directions']['note']}")
+            if b.get("note"):
+                lines.append(f"  note: {b['note']}")
         del x
         return "\n".join(lines)
 
@@ -1505,6 +1507,40 @@ def _quad_rank(d, S):
     u = np.einsum("...ak,...a->...k", U, np.where(live, d / sc, 0.0))
     q = np.sum(np.where(keep, u ** 2 / np.where(keep, lam, 1.0), 0.0), axis=-1)
     return q, np.sum(keep, axis=-1)
+
+
+#: compare() notes a calibration whose recorded covariance differs from the one rebuilt from its
+#: stations by more than this factor in some direction (a clean file: within about 1.2).
+COVARIANCE_DISAGREEMENT = 10.0
+
+
+def _valid_covariance(C, name: str) -> np.ndarray:
+    """A recorded 6x6 covariance that :func:`compare` can weigh with: finite, symmetric, positive
+    semi-definite (:mod:`handeye.noise`'s check) and not all zero (that would claim an exact X)."""
+    from .noise import _cov
+
+    c = np.array(_cov(C, name), dtype=float)
+    if c.shape != (6, 6):
+        raise HandEyeError(f"{name} must be one 6x6 covariance, got shape {c.shape}")
+    if not np.abs(c).max() > 0:
+        raise HandEyeError(f"{name} is all zero: it claims an exact transform, which no fit gives; re-calibrate "
+                           "with the default refinement")
+    return 0.5 * (c + c.T)
+
+
+def _covariance_ratio(C, H) -> float:
+    """The largest factor by which standard deviations under ``C`` and ``H`` differ in some
+    direction both hold (generalized eigenvalues on ``H``'s range; inf when one holds a
+    direction the other does not)."""
+    lam, U = np.linalg.eigh(0.5 * (H + H.T))
+    keep = lam > 1e-10 * lam.max()
+    if not keep.any():
+        return np.inf
+    W = U[:, keep] / np.sqrt(lam[keep])
+    g = np.linalg.eigvalsh(W.T @ C @ W)
+    if g[0] <= 0:
+        return np.inf
+    return float(np.sqrt(max(g[-1], 1.0 / g[0])))
 
 
 def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: int = 0, models=None) -> Drift:
@@ -1552,6 +1588,8 @@ def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: in
                 raise HandEyeError(f"the {which} calibration has no covariance of X (closed form only, refine=False): "
                                  "drift cannot be judged without the uncertainty of both")
             continue
+        Co, Cn = (_valid_covariance(c, f"the {which} calibration's covariance of {key}")
+                  for c, which in ((Co, "old"), (Cn, "new")))
         To, Tn = getattr(old, key), getattr(new, key)
         d = _pose_difference(To, Tn)
         Sig = np.asarray(Co, float) + np.asarray(Cn, float)
@@ -1575,9 +1613,17 @@ def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: in
         nu = 1.0 / inv if inv > 0 else None
         test = ("Q = d^T (Sigma_old + Sigma_new)^-1 d; Q / 6 ~ F(6, nu) with nu the Welch-Satterthwaite "
                 "combination of the two calibrations' effective noise dof (chi2(6) when both noises were given)")
+        # the covariance the printed bounds use: the one the test weights the difference with
+        bound_cov, bound_of = Sig, "the two calibrations' covariances"
+        disagree = []
         if sims is not None:
             base = 0 if key == "X" else 6
             (Ho, do, Hso), (Hn, dn, Hsn) = sims
+            b6 = slice(base, base + 6)
+            bound_cov = 0.5 * ((Ho[b6, b6] + Hn[b6, b6]) + (Ho[b6, b6] + Hn[b6, b6]).T)
+            bound_of = "the two calibrations' models rebuilt from their stations (those the test uses)"
+            disagree = [w for w, C, H in (("old", Co, Ho[b6, b6]), ("new", Cn, Hn[b6, b6]))
+                        if _covariance_ratio(C, H) > COVARIANCE_DISAGREEMENT]
             stats, ps = [], []
             for sl in (slice(base, base + 6), slice(base, base + 3), slice(base + 3, base + 6)):
                 dd = d[sl.start - base:sl.stop - base]
@@ -1602,14 +1648,21 @@ def compare(old, new, *, level: float = ALPHA, draws: int = NULL_DRAWS, seed: in
             "difference_order": "dtheta_x, dtheta_y, dtheta_z (rad), dt_x, dt_y, dt_z (m)",
             "rotation_deg": float(np.degrees(np.linalg.norm(d[:3]))),
             "translation_mm": float(1000.0 * np.linalg.norm(d[3:])),
-            "bound_rotation_deg": float(np.degrees(norm_bound(Sig[:3, :3], 0.95, nu))),
-            "bound_translation_mm": float(1000.0 * norm_bound(Sig[3:, 3:], 0.95, nu)),
+            "bound_rotation_deg": float(np.degrees(norm_bound(bound_cov[:3, :3], 0.95, nu))),
+            "bound_translation_mm": float(1000.0 * norm_bound(bound_cov[3:, 3:], 0.95, nu)),
+            "bound_covariance": bound_of,
             "statistic": Q, "statistic_rotation": Qr, "statistic_translation": Qt, "dof": k6,
             "dof_noise": None if nu is None else float(nu),
             "p_value": p, "p_rotation": pr, "p_translation": pt,
             "test": test, "reference": "simulated" if sims is not None else ("chi2" if nu is None else "F"),
             "draws": int(draws) if sims is not None else None,
             "consistent": bool(p >= level), "verdict": _verdict_words(p, level)}
+        if disagree:
+            many = len(disagree) > 1
+            blocks[key]["note"] = (f"the covariance of {key} recorded in the {' and the '.join(disagree)} "
+                                   f"calibration{'s' if many else ''} differs by more than a factor "
+                                   f"{COVARIANCE_DISAGREEMENT:g} from the one {'their' if many else 'its'} own stations "
+                                   "give (was a file edited?); the bound and the test use the stations' model")
         if held is not None:
             blocks[key]["given_directions"] = {
                 "dof_not_tested": 6 - k6,
