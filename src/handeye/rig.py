@@ -49,6 +49,21 @@ def _name(v, what: str) -> str:
     return check_frame_name(v, what)
 
 
+def _check_names_off_chain(obs, setup: str, parent_frame) -> None:
+    """Refuse a camera or target named like a frame of the robot's chain (X's parent, Z's
+    parent): its transform would be exported as a joint from that frame to itself (``tool0 ->
+    tool0``, an invalid URDF and a loop in TF)."""
+    chain = {FRAMES[setup]["X"][0]: "X's parent frame", FRAMES[setup]["Z"][0]: "Z's parent frame"}
+    if parent_frame:
+        chain[parent_frame] = "X's parent frame"
+    for kind, names in (("camera", obs.cameras), ("target", obs.targets)):
+        for name in names:
+            if name in chain:
+                raise OptionError(f"{kind} name {name!r} is {chain[name]}: its transform would be exported as "
+                                  f"{name} -> {name}, a frame as its own parent (an invalid URDF, a loop in TF); "
+                                  f"name the {kind} by its own frame (e.g. {kind}_left)")
+
+
 @dataclass(frozen=True, eq=False)
 class Observations:
     """What every camera saw: one row per (station, camera, target) observation.
@@ -490,6 +505,7 @@ def calibrate_rig(base_T_gripper, cam_T_target, *, setup: str = "eye_in_hand", c
     if G.ndim != 3:
         raise HandEyeError(f"base_T_gripper must have shape (N, 4, 4), got {G.shape}")
     obs = _as_observations(cam_T_target, cameras, orthonormalize)
+    _check_names_off_chain(obs, setup, parent_frame)
     n = len(G)
     if len(obs.station) and obs.station.max() >= n:
         o = int(np.argmax(obs.station))

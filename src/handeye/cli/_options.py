@@ -158,7 +158,9 @@ def _add_camera_frame(g) -> None:
     g.add_argument("--camera-frame", metavar="NAME",
                    help="export X to this camera frame instead of the measured one (e.g. camera_link when the "
                         "driver publishes camera_link -> camera_optical): X is composed with the fixed transform, "
-                        "so the export publishes tool0 -> camera_link and the TF tree keeps one parent per frame")
+                        "so the export publishes tool0 -> camera_link and the TF tree keeps one parent per frame; "
+                        "the measured frame itself exports X as it is; a frame already in the chain (tool0) is "
+                        "refused")
     g.add_argument("--camera-transform", metavar="x,y,z,qx,qy,qz,qw",
                    help="the fixed camera_frame_T_<measured frame> (metres, quaternion scalar last); default: "
                         "looked up in the bag's /tf_static")

@@ -149,6 +149,12 @@ def with_camera_frame(data: dict, camera_frame: str, camera_T_optical, *, source
     with ``X @ inv(camera_T_optical)``, so that the driver's own transform stays the only parent
     of the optical frame.  X itself (and Z, the residuals, the samples) are unchanged: the result
     still describes the frame the sensor measured in.
+
+    ``camera_frame`` naming the measured frame itself (X's child) asks for X as it is: ``data``
+    is returned unchanged, and ``camera_T_optical`` must then be the identity (anything else is
+    refused: a frame is at the identity from itself).  A ``camera_frame`` that is already another
+    frame of the result (X's parent, Z's frames, a frame named in ``frame_names``) is refused: the
+    export would make that frame its own parent (``tool0 -> tool0``) or give it a second parent.
     """
     check_frame_name(camera_frame, "camera frame")
     T = se3.check_poses(np.asarray(camera_T_optical, dtype=float), f"{camera_frame}_T_optical")
@@ -157,6 +163,21 @@ def with_camera_frame(data: dict, camera_frame: str, camera_T_optical, *, source
     from ..result import describe_pose
 
     optical = data["X"]["child_frame"]
+    if camera_frame == optical:
+        if not np.allclose(T, np.eye(4), rtol=0.0, atol=1e-9):
+            raise OptionError(f"camera_frame={camera_frame} is the measured frame (X's child) itself, so "
+                              f"{camera_frame}_T_{optical} is the identity, but the camera transform given is not; "
+                              "name the frame the transform leads to (e.g. camera_link)")
+        return data
+    taken = {data["X"]["parent_frame"]: "X's parent frame", data["Z"]["parent_frame"]: "Z's parent frame",
+             data["Z"]["child_frame"]: "Z's child frame"}
+    for role, frame in (data.get("frame_names") or {}).items():
+        taken.setdefault(frame, f"the frame of role {role!r}")
+    taken.pop(optical, None)
+    if camera_frame in taken:
+        raise OptionError(f"camera_frame={camera_frame} is {taken[camera_frame]} already: X would be exported as "
+                          f"{data['X']['parent_frame']} -> {camera_frame}, a frame as its own parent or with a second "
+                          "parent (an invalid URDF, a loop in TF); name the camera's own frame (e.g. camera_link)")
     out = dict(data)
     out["camera_frame"] = {"name": f"{camera_frame}_T_{optical}", "parent_frame": camera_frame, "child_frame": optical,
                            "source": str(source), **describe_pose(T)}

@@ -220,6 +220,9 @@ def _pose(data: dict, key: str) -> dict:
         raise _Bad(f"{key}.matrix", e.defect) from None
     parent = _frame(_need(sec, "parent_frame", key), f"{key}.parent_frame")
     child = _frame(_need(sec, "child_frame", key), f"{key}.child_frame")
+    if parent == child:
+        raise _Bad(f"{key}.child_frame", f"{child!r} is also the parent frame: a transform from a frame to itself "
+                                         "(its export would be an invalid URDF joint, a loop in TF)")
     if "name" in sec:
         _str(sec["name"], f"{key}.name", max_len=600)
     for k in ("roles",):
@@ -552,6 +555,9 @@ def _check_result(data) -> dict:
         if cf["child_frame"] != out["X"]["child_frame"]:
             raise _Bad("camera_frame.child_frame", f"{cf['child_frame']!r} is not X's child frame "
                                                    f"{out['X']['child_frame']!r}")
+        if cf["parent_frame"] in (out["X"]["parent_frame"], out["Z"]["parent_frame"], out["Z"]["child_frame"]):
+            raise _Bad("camera_frame.parent_frame", f"{cf['parent_frame']!r} is already a frame of X or Z: X would be "
+                                                    "exported from a frame to itself or to a second parent")
         if "source" in cf:
             _str(cf["source"], "camera_frame.source", max_len=10_000)
     if data.get("cross_validation") is not None:
