@@ -362,6 +362,7 @@ def _reduced_start(Gi, Ci, setup, pairing, reference, opts):
     axis = reduced.robot_axis(P)
     frame = "gripper" if setup == "eye_in_hand" else "base"
     reduced.check_axis(axis["k_X"], frame)
+    reduced.check_camera_z(opts["camera_z"], P, Ci, frame)
     m = motions.build(Gi, Ci, setup=setup, pairing=pairing, reference=reference)
     A, B, pairs = m.A, m.B, m.pairs
     diag = diagnostics.check_motions(m, emit=False, single_axis=True)

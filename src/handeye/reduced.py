@@ -217,6 +217,32 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return se3.rot(axis, angle)
 
 
+#: A given ``camera_z`` farther than this many times (the robot's reach + the camera-target
+#: distance) from X's parent origin is refused: no camera on (or watching) that robot sits there,
+#: and it is the mark of millimetres typed as metres (85 for 0.085).
+CAMERA_Z_FACTOR = 2.0
+
+
+def check_camera_z(camera_z: float, P: np.ndarray, C: np.ndarray, frame: str) -> None:
+    """Refuse a given ``camera_z`` (metres) implausible for the data: ``|camera_z|`` beyond
+    :data:`CAMERA_Z_FACTOR` times the largest robot translation (``P``, the robot-side poses,
+    whose translation norm is the flange's distance from the base either way) plus the largest
+    camera-target distance (``C``).  A camera mounted on the flange, or watching the robot's work,
+    is within that distance of the frame the z is measured in."""
+    from .errors import OptionError
+
+    reach = float(np.linalg.norm(P[:, :3, 3], axis=-1).max())
+    dist = float(np.linalg.norm(C[:, :3, 3], axis=-1).max())
+    limit = CAMERA_Z_FACTOR * (reach + dist)
+    z = float(camera_z)
+    if abs(z) > limit:
+        raise OptionError(
+            f"camera_z={z:g} (metres) is implausible for these data: the flange stays within {reach:.3g} m of the "
+            f"base and the camera sees the target from at most {dist:.3g} m, so the camera cannot be {abs(z):.4g} m "
+            f"along the axis from the {frame} frame's origin (at most {limit:.3g} m, {CAMERA_Z_FACTOR:g} x their sum); "
+            f"camera_z is in metres: if {z:g} is millimetres, give {z / 1000:g}")
+
+
 def check_axis(k_X: np.ndarray, frame: str) -> None:
     """Refuse ``camera_z`` when the axis is far from X's parent z axis."""
     tilt = float(np.degrees(np.arccos(min(abs(float(k_X[2])), 1.0))))

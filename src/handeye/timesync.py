@@ -134,6 +134,18 @@ def _no_overlap(robot_span, sensor_span, max_offset):
         f"+-{max_offset:g} s; are both streams from the same recording, and both stamps in seconds?")
 
 
+def _seconds(v, name: str, *, nonneg: bool = False) -> float:
+    """A time in seconds given as an option: a finite number (non-negative with ``nonneg``)."""
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise OptionError(f"{name}={v!r}: expected a number of seconds") from None
+    if not np.isfinite(x) or (nonneg and x < 0):
+        raise OptionError(f"{name}={v!r}: expected a finite{' non-negative' if nonneg else ''} number of seconds"
+                          + (" (the largest clock offset searched, either way)" if name == "max_offset" else ""))
+    return x
+
+
 def estimate_offset(robot_stamps, robot_poses, sensor_stamps, sensor_poses, *, max_offset: float = 1.0,
                     grid_step: float | None = None, min_overlap: float = 2.0,
                     smoothing: float | None = None, diff_span: float | None = None) -> OffsetEstimate:
@@ -163,6 +175,7 @@ def estimate_offset(robot_stamps, robot_poses, sensor_stamps, sensor_poses, *, m
     HandEyeError
         No overlap in time, or no rotation in the streams to correlate.
     """
+    max_offset = _seconds(max_offset, "max_offset", nonneg=True)
     dr, ds = float(np.median(np.diff(robot_stamps))), float(np.median(np.diff(sensor_stamps)))
     # differencing over the same time span on both streams (a boxcar on both) keeps per-sample
     # noise from being rectified into |omega| as it would be by neighbour differences
@@ -386,6 +399,9 @@ def synchronize(robot, sensor, *, setup: str = "eye_in_hand", max_offset: float 
                           "-> X, e.g. handeye.calibration.closed_form_X: time alignment does not calibrate itself")
     if solve_X is not None and not refine_with_X:
         raise OptionError("solve_X is used only to refine the offset jointly with X: pass refine_with_X=True, or drop it")
+    max_offset = _seconds(max_offset, "max_offset", nonneg=True)
+    if offset is not None:
+        offset = _seconds(offset, "offset")
     # options that do not apply to the selection asked for are refused, not ignored
     stray = [f"{k}={v!r}" for k, v, default, applies in (
         ("min_angle_deg", min_angle_deg, 10.0, stations == "keyframes"),

@@ -33,6 +33,8 @@ PARAMETER_FLAGS = {
     "child": "--child-frame",
     "estimate_scale": "--estimate-scale",
     "camera_yaw": "--camera-yaw",
+    "max_offset": "--max-offset",
+    "camera_z": "--camera-z",
     "refine": "--no-refine",             # refine=False
 }
 #: Options whose parameter is False in the library's words (``refine=False`` is ``--no-refine``).

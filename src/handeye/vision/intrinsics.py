@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import InitVar, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +33,16 @@ from ..errors import HandEyeError, InputFileError
 
 #: Distortion vector lengths this model supports (OpenCV's thin-prism and tilt terms are not).
 DIST_LENGTHS = (0, 4, 5, 8)
+#: The largest magnitude of a radial coefficient (k1..k6) and of a tangential one (p1, p2) that
+#: real lenses give; calibrated wide-angle rational models reach tens to hundreds in k3..k6,
+#: tangential terms stay near 1e-3.  Beyond these the values are a mistake (1e300 in a file).
+MAX_RADIAL = 1e4
+MAX_TANGENTIAL = 1.0
+#: With the image size known: focal lengths between ``width / MIN_FOCAL_RATIO`` (a field of view
+#: near 180 degrees) and ``width * MAX_FOCAL_RATIO`` (a fraction of a degree), and the principal
+#: point inside the image.
+MIN_FOCAL_RATIO = 100.0
+MAX_FOCAL_RATIO = 1000.0
 
 
 @dataclass
@@ -56,8 +66,11 @@ class Intrinsics:
     size: tuple | None = None
     source: str = ""
     rms_px: float | None = None     # reprojection RMS when calibrated here
+    #: check that the values are plausible for a real camera (bounded distortion, focal lengths
+    #: and principal point that fit the image); off only for the refinement's trial steps
+    plausible: InitVar[bool] = True
 
-    def __post_init__(self):
+    def __post_init__(self, plausible=True):
         self.K = np.asarray(self.K, dtype=float).reshape(3, 3)
         self.dist = np.asarray(self.dist, dtype=float).ravel()
         where = self.source or "intrinsics"
@@ -73,6 +86,24 @@ class Intrinsics:
                                    "4 (k1,k2,p1,p2), 5 (+k3) or 8 (+k4,k5,k6); thin-prism/tilt terms are not")
         if not np.isfinite(self.dist).all():
             raise HandEyeError(f"{where}: distortion coefficients must be finite")
+        if plausible:
+            self._check_plausible(where)
+
+    def _check_plausible(self, where: str) -> None:
+        for name, v in zip(self.param_names[4:], self.dist):
+            lim = MAX_TANGENTIAL if name in ("p1", "p2") else MAX_RADIAL
+            if abs(v) > lim:
+                raise HandEyeError(f"{where}: distortion coefficient {name} = {v:.6g} is implausible (|{name}| <= {lim:g} "
+                                   "for real lenses)")
+        if self.size is not None:
+            w, h = self.size
+            for name, f, side in (("fx", self.K[0, 0], w), ("fy", self.K[1, 1], h)):
+                if side and not side / MIN_FOCAL_RATIO <= f <= side * MAX_FOCAL_RATIO:
+                    raise HandEyeError(f"{where}: focal length {name} = {f:.6g} px is implausible for a {w} x {h} "
+                                       f"image (expected {side / MIN_FOCAL_RATIO:g} to {side * MAX_FOCAL_RATIO:g} px)")
+            for name, c, side in (("cx", self.K[0, 2], w), ("cy", self.K[1, 2], h)):
+                if side and not 0.0 <= c <= side:
+                    raise HandEyeError(f"{where}: principal point {name} = {c:.6g} px lies outside the {w} x {h} image")
 
     # -- parameters as a flat vector (for refinement) ------------------------------------------
     @property
@@ -81,10 +112,11 @@ class Intrinsics:
         return np.concatenate([[self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2]], self.dist])
 
     def with_params(self, p) -> "Intrinsics":
-        """A copy with ``[fx, fy, cx, cy, *dist]`` replaced."""
+        """A copy with ``[fx, fy, cx, cy, *dist]`` replaced (checked as a camera matrix, not for
+        plausibility: a refinement's trial step may stray, and is judged by its cost)."""
         p = np.asarray(p, dtype=float)
         K = np.array([[p[0], 0, p[2]], [0, p[1], p[3]], [0, 0, 1.0]])
-        return replace(self, K=K, dist=p[4:].copy())
+        return replace(self, K=K, dist=p[4:].copy(), plausible=False)
 
     @property
     def param_names(self) -> list:
@@ -334,10 +366,16 @@ def read_visp_camera_xml(path, text: str | None = None, *, camera: str | None = 
     cams = root.findall(".//camera") if root.tag != "camera" else [root]
     if not cams:
         raise InputFileError(path, "no <camera> element (expected ViSP's vpXmlParserCamera layout)")
+    names = [(c.findtext("name") or "").strip() for c in cams]
     if camera is not None:
-        cams = [c for c in cams if (c.findtext("name") or "").strip() == camera]
+        cams = [c for c, nm in zip(cams, names) if nm == camera]
         if not cams:
-            raise InputFileError(path, f"no <camera> named {camera!r}")
+            raise InputFileError(path, f"no <camera> named {camera!r} (the file names {', '.join(map(repr, names))})")
+    if len(cams) > 1:
+        which = f"named {camera!r}" if camera is not None else f"({', '.join(map(repr, names))})"
+        raise InputFileError(path, f"{len(cams)} <camera> elements {which}: which camera's intrinsics are meant? "
+                                   "Keep only that <camera> in the file, or pick it by name with "
+                                   "handeye.vision.read_visp_camera_xml(path, camera=NAME)")
     cam = cams[0]
 
     def num(el, tag, where):
@@ -362,6 +400,9 @@ def read_visp_camera_xml(path, text: str | None = None, *, camera: str | None = 
     where = f"model {kind}"
     px, py, u0, v0 = (num(m, t, where) for t in ("px", "py", "u0", "v0"))
     dist = [num(m, "kud", where), 0.0, 0.0, 0.0] if kind == "perspectiveProjWithDistortion" else []
+    if dist and abs(dist[0]) > MAX_RADIAL:
+        raise InputFileError(path, f"{where}: <kud> {dist[0]:.6g} is implausible (|kud| <= {MAX_RADIAL:g} for real "
+                                   "lenses)")
     w, h = cam.findtext("image_width"), cam.findtext("image_height")
     size = _image_size(w.strip() if w else None, h.strip() if h else None, path)
     try:
