@@ -141,7 +141,7 @@ def _seconds(v, name: str, *, nonneg: bool = False) -> float:
     except (TypeError, ValueError):
         raise OptionError(f"{name}={v!r}: expected a number of seconds") from None
     if not np.isfinite(x) or (nonneg and x < 0):
-        raise OptionError(f"{name}={v!r}: expected a finite{' non-negative' if nonneg else ''} number of seconds"
+        raise OptionError(f"{name}={x:g}: expected a finite{' non-negative' if nonneg else ''} number of seconds"
                           + (" (the largest clock offset searched, either way)" if name == "max_offset" else ""))
     return x
 

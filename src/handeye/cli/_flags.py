@@ -34,6 +34,7 @@ PARAMETER_FLAGS = {
     "estimate_scale": "--estimate-scale",
     "camera_yaw": "--camera-yaw",
     "max_offset": "--max-offset",
+    "offset": "--offset",
     "camera_z": "--camera-z",
     "refine": "--no-refine",             # refine=False
 }
@@ -43,9 +44,9 @@ NEGATED = {"refine"}
 GIVEN_NOISE_FLAGS = "--robot-noise/--sensor-noise"
 _BARE_NOISE = re.compile(r"(?<![\w.\-])noise=(?![\w'\"])")
 
-# name=True | name='v' | name="v" | name=TOKEN | name= (bare), for the names above only
+# name=True | name='v' | name="v" | name=TOKEN (a leading minus kept) | name= (bare), for the names above only
 _PARAMETER = re.compile(r"(?<![\w.\-])(" + "|".join(sorted(PARAMETER_FLAGS, key=len, reverse=True)) + r")="
-                        r"(?:(True)\b|'([^']*)'|\"([^\"]*)\"|([A-Za-z0-9_](?:[A-Za-z0-9_:.,/+-]*[A-Za-z0-9_])?))?")
+                        r"(?:(True)\b|'([^']*)'|\"([^\"]*)\"|(-?[A-Za-z0-9_](?:[A-Za-z0-9_:.,/+-]*[A-Za-z0-9_])?))?")
 
 
 def _flag(m: re.Match) -> str:

@@ -78,9 +78,7 @@ def _camera_frame(args, data: dict):
         if args.camera_transform:
             T, source = parse_pose7(args.camera_transform, "--camera-transform"), "--camera-transform"
         elif args.camera_frame == optical:
-            import numpy as np
-
-            T, source = np.eye(4), "the measured frame itself"      # X as it is (with_camera_frame)
+            T, source = None, "the measured frame itself"      # X as it is (with_camera_frame)
         elif tree is not None:
             if optical == "cam":
                 raise HandEyeError("--camera-frame: name the measured camera frame (--child-frame, or the parent "

@@ -151,12 +151,14 @@ def with_camera_frame(data: dict, camera_frame: str, camera_T_optical, *, source
     still describes the frame the sensor measured in.
 
     ``camera_frame`` naming the measured frame itself (X's child) asks for X as it is: ``data``
-    is returned unchanged, and ``camera_T_optical`` must then be the identity (anything else is
-    refused: a frame is at the identity from itself).  A ``camera_frame`` that is already another
+    is returned unchanged, and ``camera_T_optical`` must then be the identity or ``None`` (anything
+    else is refused: a frame is at the identity from itself).  A ``camera_frame`` that is already another
     frame of the result (X's parent, Z's frames, a frame named in ``frame_names``) is refused: the
     export would make that frame its own parent (``tool0 -> tool0``) or give it a second parent.
     """
     check_frame_name(camera_frame, "camera frame")
+    if camera_T_optical is None and camera_frame == data["X"]["child_frame"]:
+        camera_T_optical = np.eye(4)
     T = se3.check_poses(np.asarray(camera_T_optical, dtype=float), f"{camera_frame}_T_optical")
     if T.shape != (4, 4):
         raise OptionError(f"the camera transform must be one 4x4 pose, got shape {T.shape}")
