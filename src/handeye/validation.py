@@ -1530,8 +1530,8 @@ def _valid_covariance(C, name: str) -> np.ndarray:
 
 def _covariance_ratio(C, H) -> float:
     """The largest factor by which standard deviations under ``C`` and ``H`` differ in some
-    direction both hold (generalized eigenvalues on ``H``'s range; inf when one holds a
-    direction the other does not)."""
+    direction of ``H``'s range (generalized eigenvalues there; inf when ``C`` holds none along
+    one of them)."""
     lam, U = np.linalg.eigh(0.5 * (H + H.T))
     keep = lam > 1e-10 * lam.max()
     if not keep.any():
