@@ -213,6 +213,10 @@ def test_a_rig_covariance_that_is_all_zero_is_refused(files, tmp_path, capsys):
     ("Z.matrix", "scaled", "Z.matrix"),
     ("X.child_frame", "tool0", "X.child_frame"),
     ("samples.base_T_gripper.0", [0, 0, 0, 0, 0, 0, 0.5], "samples.base_T_gripper[0]"),
+    ("sensor_scale", {"value": -1.0, "std": 0.01}, "sensor_scale.value"),
+    ("sensor_scale", {"value": 1.0, "std": -0.01}, "sensor_scale.std"),
+    ("given", {"dof": 4, "camera_z_m": 0.1, "frame": "gripper", "what": "z", "axis_X": [0, 0, 2],
+               "axis_Z": [0, 0, 1]}, "given.axis_X"),
 ])
 def test_shapes_orthonormality_and_frames_are_checked_where_read(files, tmp_path, capsys, field, value, words):
     data = good(files)

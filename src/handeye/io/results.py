@@ -544,9 +544,10 @@ def _check_result(data) -> dict:
         _outliers(data["outliers"], n)
     if "sensor_scale" in data:
         sc = _map(data["sensor_scale"], "sensor_scale")
-        _num(_need(sc, "value", "sensor_scale"), "sensor_scale.value")
+        if not _num(_need(sc, "value", "sensor_scale"), "sensor_scale.value") > 0:
+            raise _Bad("sensor_scale.value", f"{sc['value']!r}; a scale of the sensor's translations is positive")
         if sc.get("std") is not None:
-            _num(sc["std"], "sensor_scale.std")
+            _num(sc["std"], "sensor_scale.std", lo=0.0)
     if "given" in data:
         _given(data["given"])
     if "camera_frame" in data:
