@@ -505,3 +505,15 @@ def test_a_rig_file_whose_camera_is_its_own_parent_is_refused(files, tmp_path, c
     code, _, err = run(capsys, "export", bad, "-o", outs[0])
     refused(code, err, outs, str(bad), "X.child_frame", "also the parent frame")
     assert re.search(r"rig result file field", err)
+
+
+@pytest.mark.parametrize("names,words", [
+    (["--parent-frame", "tool0", "--child-frame", "tool0"], "the gripper and the cam frames are both named 'tool0'"),
+    (["--child-frame", "base"], "the base and the cam frames are both named 'base'"),
+])
+def test_frame_names_that_make_a_frame_its_own_parent_are_refused(files, tmp_path, capsys, names, words):
+    d = files[0]
+    outs = previous(tmp_path / "r.yaml", tmp_path / "x.urdf")
+    code, _, err = run(capsys, "calibrate", "--robot", d / "robot.csv", "--sensor", d / "sensor.csv", "--setup",
+                       "eye-in-hand", *names, "-o", outs[0], "--export", outs[1])
+    refused(code, err, outs, words)

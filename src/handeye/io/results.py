@@ -50,10 +50,19 @@ def result_dict(result, *, inputs: dict | None = None, extra: dict | None = None
     data.update(extra or {})
     names = data.get("frame_names") or {}
     if names:
+        from ..errors import OptionError
         from .frames import check_frame_name
 
         for role, frame in names.items():
             check_frame_name(frame, f"frame_names.{role}")
+        real = {}
+        for role in ("base", "gripper", "cam", "target"):     # four frames, four names
+            frame = names.get(role, role)
+            if frame in real:
+                raise OptionError(f"frame names: the {real[frame]} and the {role} frames are both named {frame!r}: "
+                                  f"X or Z would be exported from {frame} to itself or around a loop (an invalid URDF, "
+                                  "a TF tree with a cycle); give each frame its own name")
+            real[frame] = role
         for key in ("X", "Z"):
             sec = data[key]
             p, c = sec["parent_frame"], sec["child_frame"]
