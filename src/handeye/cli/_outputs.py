@@ -95,6 +95,8 @@ def _camera_frame(args, data: dict):
         optical = data["X"]["child_frame"]
         if args.camera_transform:
             T, source = parse_pose7(args.camera_transform, "--camera-transform"), "--camera-transform"
+        elif args.camera_frame == optical:
+            T, source = None, "the measured frame itself"      # X as it is (with_camera_frame)
         elif tree is not None:
             if optical == "cam":
                 raise HandEyeError("--camera-frame: name the measured camera frame (--child-frame, or the parent "
