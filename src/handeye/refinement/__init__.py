@@ -34,7 +34,10 @@ Estimated components are restricted (residual) maximum-likelihood estimates (REM
 Thompson 1971, Harville 1977), computed by Fisher scoring (far from the optimum) and Newton steps
 with the observed or average information (near it; Gilmour, Thompson & Cullis 1995) alternated
 with the Gauss-Newton steps until both the parameters and the components stop changing, so the
-result does not depend on the starting estimate.  REML accounts for the degrees of freedom taken by the fitted X, Z (, s).
+result does not depend on the starting estimate; every update is a monotone ascent of the REML
+likelihood (halved in log-variance until it does not fall, components at their floors held:
+:mod:`handeye.refinement.ascent`).
+REML accounts for the degrees of freedom taken by the fitted X, Z (, s).
 
 The covariance of (X, Z, s) is the inverse of the Gauss-Newton information ``J^T Sigma^-1 J`` at
 the optimum; with estimated noise it gets the Kenward & Roger (1997) small-sample correction (the
@@ -50,6 +53,7 @@ Modules:
 * :mod:`handeye.refinement.model`: station residuals and their analytic Jacobians
 * :mod:`handeye.refinement.noise`: the given pose noise (:class:`Noise`)
 * :mod:`handeye.refinement.variance`: variance components: REML, Kenward-Roger, Satterthwaite
+* :mod:`handeye.refinement.ascent`: the update of the components, a monotone safeguarded REML ascent
 * :mod:`handeye.refinement.translation`: translation and sensor scale of X (:func:`solve_translation_and_scale`)
 * :mod:`handeye.refinement.solver`: :func:`refine`, the Gauss-Newton / REML iteration and the covariance
 """

@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import DegenerateMotionError, HandEyeError, OptionError
 from ..noise import as_noise
+from . import ascent as _ascent
 from .model import _jacobians, _retract
 from .solver import _newton_step
 from .variance import (
@@ -245,26 +246,34 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
         else:
             theta = np.where(unit, vr / 2, vt / 2)
         floors = np.maximum(np.where(unit, vr, vt) * RELATIVE_FLOOR, VARIANCE_FLOOR)
+        theta_start = theta.copy()
         if theta0 is not None and theta0[0] == kind and len(theta0[1]) == len(theta):
             # as in refine(): components held at their floors restart from the isotropic start
             t0 = np.asarray(theta0[1], dtype=float)
             theta = np.where(t0 > 4 * floors, t0, theta)
     converged, it, dtheta = False, 0, 0.0
+    broken = [False]
     for it in range(1, max_iterations + 1):
         if not given:
             Mk = matrices(Jg, Js)
             W = inverse(np.tensordot(theta, Mk, 1))
-            try:
-                new = _reml_step(Mk, r, J, W, w, floors)
-            except ValueError:
-                raise HandEyeError(f"the noise model cannot be estimated from these {n} stations (its variance "
-                                   "components collapse); give the noise model or record more stations") from None
-            new = np.clip(new, theta / 100.0, theta * 100.0)
-            l0 = _reml_loglik(theta, Mk, r, J, w, offset=offset)
-            for _ in range(20):
-                if _reml_loglik(new, Mk, r, J, w, offset=offset) >= l0 - 1e-9 * abs(l0):
-                    break
-                new = np.sqrt(new * theta)
+
+            def evaluate(t):
+                ll = _reml_loglik(t, Mk, r, J, w, offset=offset)
+                return ll, None
+
+            def proposals(held):
+                try:
+                    step = _reml_step(Mk, r, J, W, w, floors, theta=theta, held=held)
+                except (ValueError, np.linalg.LinAlgError):
+                    broken[0] = True        # no step can be computed: not known to be converged
+                    return
+                yield (lambda: step), _ascent.HALVINGS
+
+            # the monotone safeguarded REML ascent of handeye.refinement.ascent, as in refine()
+            broken = [False]
+            new = _ascent.update(theta, floors, theta_start, evaluate,
+                                 _reml_loglik(theta, Mk, r, J, w, offset=offset), proposals).theta
             ref = np.where(unit, new[unit].max(), new[~unit].max() if (~unit).any() else 1.0)
             dtheta = float(np.max(np.abs(new - theta) / ref))
             theta = new
@@ -287,7 +296,7 @@ def refine_joint(P, C, station, camera, target, X0, Z0, *, setup: str = "eye_in_
         J, Jg, Js, r = linearize(X, Z)
         size = 1.0 + max(np.abs(X[:, :3, 3]).max(), np.abs(Z[:, :3, 3]).max())
         if float(np.max(np.abs(delta)) / size) < tol and (given or dtheta < noise_tol):
-            converged = True
+            converged = not broken[0]
             break
 
     if given:

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..errors import DegenerateMotionError, HandEyeError
 from ..motions import robot_poses
+from . import ascent as _ascent
 from .model import _jacobians, _model, _quad, _residual_vectors, _retract
 from ..noise import KINDS, Noise, as_noise
 from .variance import (
@@ -280,6 +281,7 @@ def refine(
         # driven to zero (sigma at least 1e-4 of the start's rotation / translation sigma)
         floors = np.maximum(np.array([(vr if idx[0] < 3 else vt) * RELATIVE_FLOOR for _, idx in _COMPONENTS[kind]]),
                             VARIANCE_FLOOR)
+        theta_start = theta.copy()      # where a component at its floor is probed toward (ascent)
         if theta0 is not None and theta0[0] == kind and len(theta0[1]) == len(theta):
             # components held at their floors restart from the isotropic start: from the floor the
             # clipped scoring steps would climb (or not) far more slowly than they converge
@@ -294,6 +296,7 @@ def refine(
         noise_updates = ROBUST_NOISE_UPDATES
     w = np.ones(n)
     converged = False
+    broken = [False]
     it = 0
     dtheta = 0.0 if started_near else np.inf
     for it in range(1, max_iterations + 1):
@@ -301,42 +304,41 @@ def refine(
             # one REML (Fisher-scoring) step of the variance components at the current
             # linearization, then a Gauss-Newton step with the new weights: the two converge
             # together, so the result does not depend on where X started.
+            broken = [False]
             f0 = _factor_components(theta, E, Jall)
             Pinv = inverse(lambda: component_covariance(theta, E, Jall), f0)
             w = np.ones(n) if loss == "linear" else _robust_weights(_quad(r, Pinv), loss)
             ev0 = _evaluate(None, r, J, w, factored=f0)
-            try:
-                newton, fisher = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, H=ev0["H"],
-                                                           b=ev0["b"], hb=ev0["hb"],
-                                                           newton=dtheta <= NEAR_OPTIMUM)
-            except ValueError:
-                # the scoring step broke down: components driven to their floors made the weights
-                # overflow (the noise model is not identifiable from these stations)
-                raise HandEyeError(
-                    f"the noise model cannot be estimated from these {n} stations (its variance components "
-                    "collapse); give the noise model or record more stations") from None
-            # safeguards: no component changes by more than a factor 100 in one step (a component
-            # driven to its floor at once makes the next weights extreme), and the step is shortened
-            # until the restricted likelihood does not drop.  Far from the optimum (the last step
-            # changed a component by more than NEAR_OPTIMUM of the largest of its unit) the
-            # Fisher-scoring step, halved geometrically (robust); near it the Newton step, which
-            # converges at Newton's rate, and the scoring step when the Newton step does not rise
-            l0 = ev0["loglik"]
-            ev = None
-            if newton is not None:
-                new = np.clip(newton, theta / 100.0, theta * 100.0)
-                ev = _evaluate(None, r, J, w, factored=_factor_components(new, E, Jall))
-                if ev is not None and not ev["loglik"] >= l0 - 1e-9 * abs(l0):
-                    ev = None
-            if ev is None:
-                new = np.clip(fisher(), theta / 100.0, theta * 100.0)
-                for _ in range(20):
-                    ev = _evaluate(None, r, J, w, factored=_factor_components(new, E, Jall))
-                    if ev is not None and ev["loglik"] >= l0 - 1e-9 * abs(l0):
-                        break
-                    ev = None
-                    new = np.sqrt(new * theta)
-            del ev0, newton, fisher, f0     # (N, 6, 6) arrays
+
+            def evaluate(t):
+                e = _evaluate(None, r, J, w, factored=_factor_components(t, E, Jall))
+                return (-np.inf, None) if e is None else (e["loglik"], e)
+
+            def proposals(held):
+                # far from the optimum (the last update changed a component by more than
+                # NEAR_OPTIMUM of the largest of its unit) the Fisher-scoring step, halved in
+                # log-variance (robust); near it first the Newton step, which converges at
+                # Newton's rate, then the scoring step when the Newton step does not rise
+                try:
+                    newton, fisher = _reml_newton_step_columns(E, Jall, r, J, Pinv, w, theta, floors, H=ev0["H"],
+                                                               b=ev0["b"], hb=ev0["hb"],
+                                                               newton=dtheta <= NEAR_OPTIMUM, held=held)
+                except (ValueError, np.linalg.LinAlgError):
+                    # the information of the linearization is singular: no step can be computed,
+                    # and the components are not known to be converged
+                    broken[0] = True
+                    return
+                if newton is not None:
+                    yield (lambda: newton), 0
+                yield fisher, _ascent.HALVINGS
+
+            # a monotone, safeguarded ascent of the restricted likelihood (handeye.refinement.ascent):
+            # components at their floors held while the likelihood says they would not grow, no
+            # component changed by more than a factor 100 in one update, a step taken only if the
+            # likelihood does not fall (else halved in log-variance)
+            up = _ascent.update(theta, floors, theta_start, evaluate, ev0["loglik"], proposals)
+            new, ev = up.theta, up.evaluation
+            del ev0, f0     # (N, 6, 6) arrays
             # change relative to the largest component of the same unit (rad^2 or m^2)
             ref = np.where(unit, new[unit].max(), new[~unit].max() if (~unit).any() else 1.0)
             dtheta = float(np.max(np.abs(new - theta) / ref))
@@ -368,7 +370,7 @@ def refine(
         step = float(np.max(np.abs(delta[:12]) / (1.0 + np.abs(np.concatenate([X[:3, 3], Z[:3, 3]])).max())))
         frozen = given or (noise_updates is not None and it >= noise_updates)
         if step < tol and (frozen or dtheta < noise_tol):
-            converged = True
+            converged = not broken[0]
             break
 
     # final noise model, information and covariance at the optimum

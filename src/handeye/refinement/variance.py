@@ -83,7 +83,7 @@ def _reml_terms(Mk, J, P, w, with_B=False, WJ=None, H=None):
     return 0.5 * (F + F.T), A, Hinv, B
 
 
-def _reml_step(Mk, r, J, P, w, floor, WJ=None, H=None):
+def _reml_step(Mk, r, J, P, w, floor, WJ=None, H=None, theta=None, held=None):
     """One Fisher-scoring step of the REML equations for the variance components.
 
     Solves ``sum_l tr(Pi M_k Pi M_l) theta_l = r^T W M_k W r`` (:func:`_reml_terms`; at the
@@ -91,28 +91,64 @@ def _reml_step(Mk, r, J, P, w, floor, WJ=None, H=None):
     the metric of the information.  Its fixed point is the restricted (residual) maximum
     likelihood estimate (Patterson & Thompson 1971; Harville 1977, eq. (6.6)): unlike plain ML,
     it counts the degrees of freedom the fitted X, Z (, s) take from each component, which is
-    what keeps the error bars honest at 6-10 stations.
+    what keeps the error bars honest at 6-10 stations.  ``theta`` and ``held``: the current
+    components and those held at their values (:func:`_scoring_solve`).
     """
     F, _, _ = _reml_terms(Mk, J, P, w, WJ=WJ, H=H)
     Pr = (P @ r[:, :, None]) * w[:, None, None]                   # (N, 6, 1)
     g = np.sum((Mk @ Pr[None]) * Pr[None], axis=(1, 2, 3))
-    return _scoring_solve(F, g, floor)
+    return _scoring_solve(F, g, floor, theta, held)
 
 
-def _scoring_solve(F, g, floor):
-    """``theta >= floor`` of ``F theta = g`` by non-negative least squares in the metric of ``F``."""
+def _free_components(F, rhs, held):
+    """The components a step may move: not ``held``, and with a finite row of ``F``, a finite
+    right-hand side and a positive diagonal of ``F``.  ``F`` is a Gram matrix, but it is summed
+    from terms that cancel (:func:`_reml_terms`): with weights made extreme by components at
+    their floors, its rows for those components are rounding (a negative diagonal, seen on a
+    valid 6-station set); those are held at their current values for this step instead of
+    being divided by (an overflow to inf and a crash in nnls before)."""
+    diag = np.diag(F)
+    with np.errstate(invalid="ignore"):
+        free = np.isfinite(F).all(1) & np.isfinite(rhs) & (diag > 0)
+    if held is not None:
+        free &= ~np.asarray(held, bool)
+    return free
+
+
+def _scoring_solve(F, g, floor, theta=None, held=None):
+    """``theta' >= floor`` of ``F theta' = g`` by non-negative least squares in the metric of ``F``.
+
+    With ``held`` (a mask, needs ``theta``), those components keep their values in ``theta``
+    and the others solve ``F_ff theta'_f = g_f - F_fh theta_h``; components whose rows of ``F``
+    are not usable (:func:`_free_components`) are held too (at ``theta``, or at the floor when no
+    ``theta`` is given)."""
     from scipy.optimize import nnls
 
-    d = np.sqrt(np.clip(np.diag(F), 1e-300, None))
-    Fn = F / np.outer(d, d)
+    K = len(g)
+    floor = np.broadcast_to(np.asarray(floor, float), (K,))
+    if held is not None and theta is None:
+        raise ValueError("held components need the current components theta")
+    base = np.array(floor if theta is None else theta, float)
+    free = _free_components(F, g, held)
+    if not free.any():
+        return base
+    hh = ~free
+    rhs = g[free] - (F[np.ix_(free, hh)] @ base[hh] if hh.any() else 0.0)
+    Ff = F[np.ix_(free, free)]
+    d = np.sqrt(np.diag(Ff))
+    Fn = Ff / np.outer(d, d)
     # F is a Gram matrix (PSD); components that the data cannot tell apart make it nearly
     # singular, so factor it through its eigenvalues, clipped at 1e-10 of the largest
     lam, V = np.linalg.eigh(0.5 * (Fn + Fn.T))
     lam = np.clip(lam, 1e-10 * max(lam[-1], 1e-300), None)
     U = np.sqrt(lam)[:, None] * V.T                               # Fn = U^T U
-    y = (V.T @ (g / d)) / np.sqrt(lam)                            # U^T y = g / d
+    y = (V.T @ (rhs / d)) / np.sqrt(lam)                          # U^T y = rhs / d
+    if not (np.isfinite(U).all() and np.isfinite(y).all()):
+        return base
     x, _ = nnls(U, y)
-    return np.maximum(x / d, floor)
+    out = base.copy()
+    out[free] = np.maximum(x / d, floor[free])
+    return out
 
 
 # --- the same terms from the columns of the noise Jacobians (the refinement's hot path) -------------
@@ -238,7 +274,7 @@ def kenward_roger_sum(E, Jall, J, P, w, Wt):
     return 0.5 * (out + out.T)
 
 
-def _reml_step_columns(E, Jall, r, J, P, w, floor, WJ=None, H=None):
+def _reml_step_columns(E, Jall, r, J, P, w, floor, WJ=None, H=None, theta=None, held=None):
     """:func:`_reml_step` from the columns of ``J_all`` (:func:`_column_sums`)."""
     p = J.shape[-1]
     if H is None:
@@ -248,11 +284,11 @@ def _reml_step_columns(E, Jall, r, J, P, w, floor, WJ=None, H=None):
     Hinv = np.linalg.inv(H)
     sums = _column_sums(Jall, J, P, w, Hinv, r)
     F, _ = _f_from_sums(E, sums, Hinv)
-    return _scoring_solve(F, E @ sums["gw"], floor)
+    return _scoring_solve(F, E @ sums["gw"], floor, theta, held)
 
 
 def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None, newton=True, b=None,
-                              hb=None):
+                              hb=None, held=None):
     """One Newton step of the REML equations with the average information (AI-REML: Gilmour,
     Thompson & Cullis 1995, Biometrics 51, eq. (9); Johnson & Thompson 1995), from the columns of
     ``J_all``.
@@ -276,7 +312,8 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     it before the Newton step: the same where the Gauss-Newton step is converged, ``J^T W r = 0``),
     computed only when asked for (the fallback when the Newton step does not raise the restricted
     likelihood).  ``WJ``, ``H``, and ``b`` (``sum_i J_i^T W_i r_i``) with ``hb = H^-1 b``, when
-    already computed at these weights, are not again."""
+    already computed at these weights, are not again.  ``held``: components both steps leave at
+    their values in ``theta`` (:func:`_scoring_solve`)."""
     p = J.shape[-1]
     if H is None or b is None:
         if WJ is None:
@@ -292,7 +329,7 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     F, _ = _f_from_sums(E, sums, Hinv)
 
     def fisher():                                                           # = _reml_step_columns
-        return _scoring_solve(F, E @ sums["gw"], floor)
+        return _scoring_solve(F, E @ sums["gw"], floor, theta, held)
 
     if not newton:
         return None, fisher
@@ -300,7 +337,7 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
     JWV = E @ sums["yY"]                                                    # J^T W v_k  (K, p)
     AI = E @ sums["UY"] @ E.T - JWV @ Hinv @ JWV.T
     AI = 0.5 * (AI + AI.T)
-    return _newton_solve(F, AI, g - F @ theta, theta, floor), fisher
+    return _newton_solve(F, AI, g - F @ theta, theta, floor, held), fisher
 
 
 #: Directions of the variance components whose REML information (the eigenvalues of the
@@ -310,7 +347,7 @@ def _reml_newton_step_columns(E, Jall, r, J, P, w, theta, floor, WJ=None, H=None
 NULL_INFORMATION = 1e-9
 
 
-def _newton_solve(F, AI, score, theta, floor):
+def _newton_solve(F, AI, score, theta, floor, held=None):
     """``theta' >= floor`` from the Newton equations ``M (theta' - theta) = score`` (``score`` =
     ``g - F theta``, twice the REML score), by non-negative least squares in the metric of ``M``.
 
@@ -321,10 +358,21 @@ def _newton_solve(F, AI, score, theta, floor):
     is stepped along them: ``M`` is made stiff there, and the components are put where Fisher
     scoring puts them, at the least-norm point of the flat ridge in the scaled coordinates (zero
     coordinate along it).  Without that, rounding in the score would be amplified along them and
-    the components would wander along a ridge that changes no residual covariance."""
+    the components would wander along a ridge that changes no residual covariance.
+
+    Components ``held``, and those whose rows of ``F`` or ``AI`` are not usable
+    (:func:`_free_components`), keep their values: the step is solved over the others."""
     from scipy.optimize import nnls
 
-    d = np.sqrt(np.clip(np.diag(F), 1e-300, None))
+    theta = np.asarray(theta, float)
+    floor = np.broadcast_to(np.asarray(floor, float), theta.shape)
+    free = _free_components(F, score, held) & np.isfinite(AI).all(1)
+    if not free.any():
+        return theta.copy()
+    out = theta.copy()
+    ix = np.ix_(free, free)
+    F, AI, score, theta = F[ix], AI[ix], score[free], theta[free]
+    d = np.sqrt(np.diag(F))
     dd = np.outer(d, d)
     lamF, VF = np.linalg.eigh(0.5 * (F + F.T) / dd)
     null = lamF < NULL_INFORMATION * max(lamF[-1], 1e-300)
@@ -343,8 +391,11 @@ def _newton_solve(F, AI, score, theta, floor):
     # least-norm one in the scaled coordinates, which does not depend on the start
     x0 = Q @ (theta * d)
     y = U @ x0 + (V.T @ sn) / np.sqrt(lam)                           # U^T (U x0 + ...) = M x0 + score
+    if not (np.isfinite(U).all() and np.isfinite(y).all()):
+        return out
     x, _ = nnls(U, y)
-    return np.maximum(x / d, floor)
+    out[free] = np.maximum(x / d, floor[free])
+    return out
 
 
 def kenward_roger(cov: np.ndarray, A: np.ndarray, B, F: np.ndarray, active: np.ndarray, *,
