@@ -99,17 +99,22 @@ def floor_holds(theta, floors, start, evaluate, l0):
     return held, best
 
 
-def update(theta, floors, start, evaluate, l0, proposals) -> Update:
+def update(theta, floors, start, evaluate, l0, proposals, *, probe: bool = True) -> Update:
     """The monotone safeguarded update of the variance components (module docstring).
 
     ``proposals(held)`` yields ``(proposal, halvings)`` pairs in the order they are tried, each
     ``proposal`` a function of none giving the proposed components (computed only when reached)
     with the components ``held`` unchanged.  ``evaluate(theta) -> (loglik, payload)``, ``-inf``
-    where the residual covariances are not positive definite; ``l0`` the current likelihood."""
+    where the residual covariances are not positive definite; ``l0`` the current likelihood.
+    ``probe=False``: the components at their floors are held without asking the likelihood (one
+    evaluation each saved; the refinement probes near the optimum, where it decides convergence)."""
     theta = np.asarray(theta, float)
-    held, probe = floor_holds(theta, floors, start, evaluate, l0)
-    if probe is not None:
-        return Update(probe[0], probe[2], probe[1], held, False)
+    if probe:
+        held, best = floor_holds(theta, floors, start, evaluate, l0)
+        if best is not None:
+            return Update(best[0], best[2], best[1], held, False)
+    else:
+        held = theta <= AT_FLOOR * np.asarray(floors, float)
     for propose, halvings in proposals(held):
         new = bounded(propose(), theta, floors)
         if new is None or np.array_equal(new, theta):

@@ -336,7 +336,10 @@ def refine(
             # components at their floors held while the likelihood says they would not grow, no
             # component changed by more than a factor 100 in one update, a step taken only if the
             # likelihood does not fall (else halved in log-variance)
-            up = _ascent.update(theta, floors, theta_start, evaluate, ev0["loglik"], proposals)
+            # (the floors are probed near the optimum, where convergence is decided: the last
+            # update changed no component by more than NEAR_OPTIMUM)
+            up = _ascent.update(theta, floors, theta_start, evaluate, ev0["loglik"], proposals,
+                                probe=dtheta <= NEAR_OPTIMUM)
             new, ev = up.theta, up.evaluation
             del ev0, f0     # (N, 6, 6) arrays
             # change relative to the largest component of the same unit (rad^2 or m^2)
