@@ -6,7 +6,9 @@ Every case is drawn from its own seed by a simulator written here (not :mod:`han
 * one of three kinds: a 6-axis robot (``calibrate``), a SCARA that turns only about base z
   (``calibrate(dof=4, camera_z=<true value>)``), or a rig of 2-3 cameras (``calibrate_rig``;
   each camera misses a station now and then);
-* noise drawn log-uniformly in 0.01-2 deg and 0.1-10 mm, split at random between robot and camera.
+* noise drawn log-uniformly in 0.01-2 deg and 0.1-10 mm (rms per axis), split at random between
+  robot and camera (a fifth of the cases all robot, a fifth all camera), the camera's depth
+  noise 1-4 times its lateral noise.
 
 Each case ends in one of: ``result`` (X, Z, the covariance and the noise sigmas finite, the
 summary and the result dict written without error), ``typed`` (a :class:`handeye.errors.HandEyeError`),
@@ -101,7 +103,10 @@ def draw_case(seed: int) -> dict:
     n = int(rng.integers(3, 31))
     rot_deg = float(np.exp(rng.uniform(np.log(0.01), np.log(2.0))))
     trans_mm = float(np.exp(rng.uniform(np.log(0.1), np.log(10.0))))
-    share = float(rng.uniform(0.0, 1.0))             # robot's share of the variance
+    # the robot's share of the variance: a fifth of the cases have no robot noise, a fifth no
+    # camera noise (noise components whose estimates go to zero)
+    share = float(rng.choice([0.0, 1.0, rng.uniform(0.0, 1.0)], p=[0.2, 0.2, 0.6]))
+    depth = float(rng.uniform(1.0, 4.0))             # the camera's depth noise over its lateral noise
     sig = dict(robot=(np.radians(rot_deg) * np.sqrt(share), 1e-3 * trans_mm * np.sqrt(share)),
                sensor=(np.radians(rot_deg) * np.sqrt(1 - share), 1e-3 * trans_mm * np.sqrt(1 - share)))
     dist = float(rng.uniform(0.25, 1.5))
@@ -136,7 +141,8 @@ def draw_case(seed: int) -> dict:
             for k in range(1, ncam):
                 Cs.append(np.array([_inv(X[k]) @ g @ Z for g in G]))
     Gn = np.array([_perturb(rng, g, *sig["robot"]) for g in G])
-    Cn = [np.array([_perturb(rng, c, *sig["sensor"]) for c in Ck]) for Ck in Cs]
+    sensor_trans = sig["sensor"][1] * np.array([1.0, 1.0, depth]) / np.sqrt((2 + depth**2) / 3)
+    Cn = [np.array([_perturb(rng, c, sig["sensor"][0], sensor_trans) for c in Ck]) for Ck in Cs]
     case = {"seed": int(seed), "kind": kind, "setup": setup, "n": n, "rot_deg": rot_deg, "trans_mm": trans_mm,
             "G": Gn}
     if kind == "rig":
@@ -279,7 +285,7 @@ def report(t: dict) -> str:
     lines = [f"## No crash: random calibrations (`benchmarks/fuzz_nocrash.py`)", "",
              f"{machine()}; `--n {t['n']} --seed {t['seed']}`, {t['seconds']:.0f} s.  3-30 stations, eye-in-hand "
              "and eye-to-hand, noise 0.01-2 deg and 0.1-10 mm (log-uniform, split at random between robot and "
-             "camera); `robot6`: `calibrate`, `scara4`: `calibrate(dof=4, camera_z=...)`, `rig`: `calibrate_rig` "
+             "camera, a fifth all robot, a fifth all camera; camera depth noise 1-4 x lateral); `robot6`: `calibrate`, `scara4`: `calibrate(dof=4, camera_z=...)`, `rig`: `calibrate_rig` "
              "with 2-3 cameras. Simulator written in the script, not `handeye.simulate`.", "",
              table(["kind", *outcomes], rows), ""]
     if t["typed"]:

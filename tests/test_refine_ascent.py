@@ -83,3 +83,16 @@ def test_rounding_rows_of_the_information_are_held_not_divided_by():
         assert np.all(np.isfinite(out)) and out[1] == theta[1]
         out = _scoring_solve(Fn, g, 1e-16, theta)
         assert np.all(np.isfinite(out)) and np.array_equal(out[[0, 2]], theta[[0, 2]])
+
+
+def test_noise_standard_errors_are_finite_when_rounding_makes_the_information_indefinite():
+    # F summed from cancelling terms came out indefinite on a 6-station SCARA set of the fuzz
+    # (benchmarks/fuzz_nocrash.py): the pseudo-inverse's diagonal went negative, the std NaN
+    from handeye.refinement.variance import sigma_stds
+
+    F = np.array([[4.0e12, 3.9e12, 1.0e6], [3.9e12, 3.7e12, 1.0e6], [1.0e6, 1.0e6, 2.0e10]])
+    assert np.linalg.eigvalsh(F)[0] < 0 and np.diag(np.linalg.pinv(F)).min() < 0
+    theta = np.array([1e-6, 1e-6, 1e-5])
+    sd = sigma_stds(theta, F, np.array([True, True, True]))
+    assert all(v is not None and np.isfinite(v) and v >= 0 for v in sd)
+    assert sigma_stds(theta, F, np.array([True, False, True]))[1] is None

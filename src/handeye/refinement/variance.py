@@ -517,7 +517,17 @@ def sigma_stds(theta: np.ndarray, F: np.ndarray, active: np.ndarray) -> list:
     act = np.flatnonzero(active)
     var_theta = np.zeros(len(theta))
     if len(act):
-        var_theta[act] = 2.0 * np.diag(np.linalg.pinv(F[np.ix_(act, act)]))
+        # F is a Gram matrix, summed from cancelling terms: its pseudo-inverse is taken on its
+        # positive part (in the diagonally scaled metric), so no variance comes out negative
+        # (a NaN standard error from rounding before, on a 6-station SCARA set)
+        Fa = F[np.ix_(act, act)]
+        d = np.sqrt(np.abs(np.diag(Fa)))
+        d = np.where((d > 0) & np.isfinite(d), d, 1.0)
+        Fn = np.nan_to_num(Fa / np.outer(d, d), nan=0.0, posinf=0.0, neginf=0.0)
+        lam, U = np.linalg.eigh(0.5 * (Fn + Fn.T))
+        keep = lam > 1e-12 * max(lam[-1], 1e-300)
+        inv = (U[:, keep] / lam[keep]) @ U[:, keep].T / np.outer(d, d)
+        var_theta[act] = 2.0 * np.clip(np.diag(inv), 0.0, None)
     sig = np.sqrt(theta)
     return [float(np.sqrt(vt) / (2 * v)) if a else None for v, vt, a in zip(sig, var_theta, active)]
 
