@@ -248,13 +248,17 @@ class Runner:
         self.proc.join(5.0)
 
 
-def tally(n: int, seed: int, timeout: float, progress: bool = True) -> dict:
+def tally(n: int, seed: int, timeout: float, progress: bool = True, max_minutes: float | None = None) -> dict:
+    """Run cases ``seed .. seed + n - 1`` (fewer when ``max_minutes`` runs out: ``done`` says how many)."""
     runner = Runner(timeout)
     counts, typed, problems = Counter(), Counter(), []
     per_kind = {k: Counter() for k in KINDS}
     t0 = time.time()
+    done = 0
     try:
         for i in range(n):
+            if max_minutes is not None and time.time() - t0 > 60.0 * max_minutes:
+                break
             s = seed + i
             case = draw_case(s)
             out, detail = runner.run(s)
@@ -267,11 +271,12 @@ def tally(n: int, seed: int, timeout: float, progress: bool = True) -> dict:
                                  "outcome": out, "detail": detail})
                 if progress:
                     print(f"  seed {s}: {out}: {detail}", flush=True)
+            done = i + 1
             if progress and (i + 1) % 100 == 0:
                 print(f"{i + 1}/{n} cases, {time.time() - t0:.0f} s: {dict(counts)}", flush=True)
     finally:
         runner.close()
-    return {"n": n, "seed": seed, "counts": counts, "typed": typed, "per_kind": per_kind,
+    return {"n": n, "done": done, "seed": seed, "counts": counts, "typed": typed, "per_kind": per_kind,
             "problems": problems, "seconds": time.time() - t0}
 
 
@@ -283,7 +288,9 @@ def report(t: dict) -> str:
     rows = [[k] + [t["per_kind"][k][o] for o in outcomes] for k in KINDS]
     rows.append(["all"] + [t["counts"][o] for o in outcomes])
     lines = [f"## No crash: random calibrations (`benchmarks/fuzz_nocrash.py`)", "",
-             f"{machine()}; `--n {t['n']} --seed {t['seed']}`, {t['seconds']:.0f} s.  3-30 stations, eye-in-hand "
+             f"{machine()}; `--n {t['n']} --seed {t['seed']}`"
+             + (f" (stopped by `--max-minutes` after {t['done']} cases)" if t["done"] < t["n"] else "")
+             + f", {t['done']} cases in {t['seconds']:.0f} s.  3-30 stations, eye-in-hand "
              "and eye-to-hand, noise 0.01-2 deg and 0.1-10 mm (log-uniform, split at random between robot and "
              "camera, a fifth all robot, a fifth all camera; camera depth noise 1-4 x lateral); `robot6`: `calibrate`, `scara4`: `calibrate(dof=4, camera_z=...)`, `rig`: `calibrate_rig` "
              "with 2-3 cameras. Simulator written in the script, not `handeye.simulate`.", "",
@@ -303,10 +310,12 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=10000, help="number of random cases (default 10000)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the first case; case i uses seed + i")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds per case before it counts as a hang")
+    ap.add_argument("--max-minutes", type=float, default=None,
+                    help="stop after this many minutes; the tally says how many cases ran")
     ap.add_argument("--write", action="store_true", help="write the tally into docs/benchmarks.md")
     ap.add_argument("--quiet", action="store_true", help="print only the final tally")
     a = ap.parse_args(argv)
-    t = tally(a.n, a.seed, a.timeout, progress=not a.quiet)
+    t = tally(a.n, a.seed, a.timeout, progress=not a.quiet, max_minutes=a.max_minutes)
     text = report(t)
     print(text)
     if a.write:
