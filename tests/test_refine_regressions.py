@@ -88,3 +88,19 @@ def test_reml_nan_set_estimate_is_a_reml_stationary_point_or_at_its_floor(reml_n
             dn[k] *= np.exp(-h)
             grad = (ll(up) - ll(dn)) / (2 * h)
             assert abs(grad) < 1e-3, (k, grad)
+
+
+SIGMA_NAN = REGRESSIONS / "sigma-nan-scara-6-stations"
+
+
+def test_sigma_nan_scara_set_reports_finite_noise_standard_errors(capsys):
+    # its README's command printed "lateral 0.03 +- nan mm" (an indefinite REML information)
+    code = main(["calibrate", "--robot", str(SIGMA_NAN / "robot.csv"), "--sensor", str(SIGMA_NAN / "sensor.csv"),
+                 "--setup", "eye-to-hand", "--dof", "4", "--camera-z", "0.004182395046456717"])
+    out, err = capsys.readouterr()
+    assert "internal error" not in err and code in (0, 3), err
+    assert "estimated noise per station" in out
+    assert " nan" not in out.lower() and " inf" not in out.lower()
+    cal = handeye.calibrate(_poses(SIGMA_NAN / "robot.csv"), _poses(SIGMA_NAN / "sensor.csv"), setup="eye_to_hand",
+                            dof=4, camera_z=0.004182395046456717)
+    assert all(v is None or (np.isfinite(v) and v >= 0) for v in cal.noise["sigmas_std"].values())
