@@ -287,7 +287,7 @@ def report(t: dict) -> str:
     outcomes = ("result", "typed", "crash", "nan", "timeout")
     rows = [[k] + [t["per_kind"][k][o] for o in outcomes] for k in KINDS]
     rows.append(["all"] + [t["counts"][o] for o in outcomes])
-    lines = [f"## No crash: random calibrations (`benchmarks/fuzz_nocrash.py`)", "",
+    lines = ["## No crash: random calibrations (`benchmarks/fuzz_nocrash.py`)", "",
              f"{machine()}; `--n {t['n']} --seed {t['seed']}`"
              + (f" (stopped by `--max-minutes` after {t['done']} cases)" if t["done"] < t["n"] else "")
              + f", {t['done']} cases in {t['seconds']:.0f} s.  3-30 stations, eye-in-hand "
