@@ -865,19 +865,6 @@ def _unit_rot(kind: str) -> np.ndarray:
     return np.array([idx[0] < 3 for _, idx in _refine._COMPONENTS[kind]])
 
 
-def _solve_components(F, g, floor):
-    """``theta >= floor`` from the REML scoring equations ``F theta = g`` of one draw, by
-    non-negative least squares in the metric of ``F`` (as :func:`handeye.refinement._reml_step`)."""
-    from scipy.optimize import nnls
-
-    d = np.sqrt(np.clip(np.diag(F), 1e-300, None))
-    Fn = F / np.outer(d, d)
-    lam, U = np.linalg.eigh(0.5 * (Fn + Fn.T))
-    lam = np.clip(lam, 1e-10 * max(lam[-1], 1e-300), None)
-    x, _ = nnls(np.sqrt(lam)[:, None] * U.T, (U.T @ (g / d)) / np.sqrt(lam))
-    return np.maximum(x / d, floor)
-
-
 def _simulated_calibrations(m: Model, draws: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Calibrations simulated under the model's linearization (a parametric bootstrap of the
     estimation: Halekoh & Hojsgaard 2014, sec. 3; Davison & Hinkley 1997, ch. 4): station noise
@@ -896,6 +883,7 @@ def _simulated_calibrations(m: Model, draws: int, seed: int) -> tuple[np.ndarray
     ``m.null_cache``.
     """
     from . import refinement as _refine
+    from .refinement.variance import _scoring_solve      # the refinement's own non-negative solve
 
     key = (int(draws), int(seed))
     if key in m.null_cache:
@@ -978,7 +966,7 @@ def _simulated_calibrations(m: Model, draws: int, seed: int) -> tuple[np.ndarray
                     break
             for t in np.flatnonzero(ok & ~solved):
                 try:
-                    new[t] = _solve_components(F[t], g[t], floor)
+                    new[t] = _scoring_solve(F[t], g[t], floor)
                 except (ValueError, np.linalg.LinAlgError):
                     pass
             new = np.clip(new, th / 100.0, th * 100.0)

@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import se3
+from ..refinement import ascent
 from ..stats import f as fdist
 from ..errors import HandEyeError
 from ..motions import robot_poses
@@ -573,43 +574,37 @@ def refine_reprojection(
             if not any(estimated):
                 break
             quad = (float(np.sum(r * r)) / sp2, float(np.sum(D[:, :3] ** 2)) / sr2, float(np.sum(D[:, 3:] ** 2)) / st2)
-            # A robot component at its floor has (numerically) zero redundancy and a zero row in
-            # Helmert's matrix: solved with the others it returns factors of 1e7-1e11 that depend
-            # on rounding (and on the BLAS kernel), and the iteration cycles.  It is held at the
-            # floor, as a given component, while the REML score there says it would shrink
-            # (v_k' P_k v_k <= r_k, Koch 1999 eq. 3.261's gradient sign); when it says the
-            # component would grow, it restarts from its initial value.
-            at_floor = [False, sr2 <= 2 * floor_r, st2 <= 2 * floor_t]
-            free = [e and not (f and quad[k] <= red[k])
-                    for k, (e, f) in enumerate(zip(estimated, at_floor))]
-            new = _helmert(Npix, prior, Ninv, (rot_cols, tr_cols), (npx, 3 * n, 3 * n), quad, free) \
-                * np.array([sp2, sr2, st2])
-            for k in (1, 2):
-                if free[k] and at_floor[k]:
-                    new[k] = start[k - 1]
-            # the pixel variance never vanishes: as in handeye.refinement, it changes by at most a
-            # factor 100 per step (an nnls step to exactly zero, seen on 7 images of an exact robot
-            # whose own components sit at their floors, would make every weight infinite)
-            new = np.array([min(max(new[0], sp2 / 100.0), sp2 * 100.0) if estimated[0] else new[0],
-                            max(new[1], floor_r), max(new[2], floor_t)])
-            # Helmert's step solves the REML equations but need not increase the REML likelihood
-            # (with a component near zero it overshoots and the iteration cycles): the step is
-            # taken only if the likelihood does not fall, else halved in log-variance.
             old = np.array([sp2, sr2, st2])
-            for _ in range(40):
-                cand = lm(X, Z, intr, D, 1 / new[0], 1 / new[1], 1 / new[2], True, lam)
-                cand_loglik = restricted_loglik(cand[4], cand[5], cand[3], *new)
-                if cand_loglik >= loglik - 1e-10 * abs(loglik):
-                    break
-                new = np.sqrt(new * old)
-            else:
-                # 40 halvings leave the components unchanged to 1e-12: no ascent is left from
-                # here within rounding, a stationary point of the likelihood
+
+            def reml_at(theta):
+                cand = lm(X, Z, intr, D, 1 / theta[0], 1 / theta[1], 1 / theta[2], True, lam)
+                return restricted_loglik(cand[4], cand[5], cand[3], *theta), cand
+
+            def proposals(held):
+                # Helmert's step on the components not held.  A robot component at its floor
+                # has (numerically) zero redundancy and a zero row in Helmert's matrix: solved
+                # with the others it returns factors of 1e7-1e11 that depend on rounding (and
+                # on the BLAS kernel), and the iteration cycles; the ascent holds it while the
+                # likelihood says it would not grow (refinement.ascent, as the pose engine).
+                free = [e and not h for e, h in zip(estimated, held)]
+                yield (lambda: _helmert(Npix, prior, Ninv, (rot_cols, tr_cols), (npx, 3 * n, 3 * n), quad, free)
+                       * old), ascent.HALVINGS
+
+            # the monotone safeguarded REML ascent of the pose engine (refinement.ascent): steps
+            # bounded to a factor 100 (the pixel variance never vanishes: an nnls step to exactly
+            # zero, seen on 7 images of an exact robot, would make every weight infinite), taken
+            # only if the likelihood does not fall, else halved in log-variance; a given
+            # component has no floor and never moves
+            floors = np.where(estimated, [0.0, floor_r, floor_t], 0.0)
+            u = ascent.update(old, floors, np.array([sp2, *start]), reml_at, loglik, proposals)
+            if u.stationary:
+                # no ascent is left from here within rounding: a stationary point of the likelihood
                 noise_converged = True
                 break
-            X, Z, intr, D, r, J, depth, converged, it, lam = cand
+            new = u.theta
+            X, Z, intr, D, r, J, depth, converged, it, lam = u.evaluation
             iters += it
-            loglik = cand_loglik
+            loglik = u.loglik
             # a component shrinking to zero converges only linearly; it has stopped mattering
             # once its share of the variance of X is negligible
             change = max(abs(nw / ow - 1) if sh > 1e-3 or k == 0 else 0.0
