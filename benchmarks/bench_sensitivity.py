@@ -18,6 +18,7 @@ import os
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+import argparse  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
@@ -33,7 +34,7 @@ from handeye import plan, simulate  # noqa: E402
 from handeye.study import DEFAULT_X, DEFAULT_Z, NoiseModel  # noqa: E402
 from handeye.study import apply_noise  # noqa: E402
 
-QUICK = "--quick" in sys.argv
+QUICK = False      # set by --quick in main()
 NOISE = NoiseModel.from_units(robot_rot_deg=0.02, robot_trans_mm=0.1, sensor_rot_deg=0.1,
                               sensor_trans_mm=[0.3, 0.3, 1.5])
 NOISE_TEXT = ("robot 0.02 deg (gripper frame) and 0.1 mm; sensor 0.1 deg and 0.3, 0.3, 1.5 mm "
@@ -173,7 +174,12 @@ def planner() -> tuple[str, list]:
     return "\n".join(md), verdicts
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    global QUICK
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 epilog="Writes the 'sensitivity' section of docs/benchmarks.md.")
+    ap.add_argument("--quick", action="store_true", help="reduced trials (a smoke run; the section says so)")
+    QUICK = ap.parse_args(argv).quick
     warnings.simplefilter("ignore")
     t0 = time.perf_counter()
     parts = [f"Machine: {machine()}." + (" QUICK run (reduced trials)." if QUICK else ""), ""]

@@ -9,6 +9,7 @@ with X (:func:`handeye.timesync.synchronize`, ``refine_with_X=True``).
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -85,7 +86,10 @@ def row(name, err, std):
             f"{int(np.sum(a < 2.0))}/{len(a)}", float(np.median(std) * 1e3), float(np.sqrt(np.mean((err / std) ** 2)))]
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 epilog="Writes the 'timesync' section of docs/benchmarks.md.")
+    ap.parse_args(argv)
     rows, extra = [], []
     for level, noise in LEVELS.items():
         xc, xs, jt, js, txc, tj, xe = run_level(noise)

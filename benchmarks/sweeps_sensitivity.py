@@ -8,6 +8,7 @@ docs/sensitivity.md with the tables of this run, and writes one PNG per sweep to
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 import warnings
@@ -51,7 +52,10 @@ def pairing_table(st) -> str:
                   f"time for {TRIALS} trials [s]"], rows)
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 epilog="Rewrites the sweeps section of docs/sensitivity.md and docs/img/sensitivity_*.png.")
+    ap.parse_args(argv)
     warnings.simplefilter("ignore")
     IMG.mkdir(parents=True, exist_ok=True)
     st = simulate.stations(np.random.default_rng(2), 30, X=DEFAULT_X, Z=DEFAULT_Z)

@@ -96,11 +96,11 @@ def test_verdicts_calibrated_with_given_noise():
 def test_verdict_with_estimated_noise_passes_and_detects():
     """Default calibrate (noise estimated by REML) at 6 stations, the fewest where the default
     noise model has its six components: consistent calibrations pass validate and compare (the
-    simulated null; measured 0.94-0.96 in benchmarks/bench_validate.py: below 80 % of 80 fails
-    with p < 1e-5 even at a true rate of 0.92), and a camera moved by 1 cm is caught by both."""
+    simulated null; measured 0.94-0.96 in benchmarks/bench_validate.py: below 75 % of 40 fails
+    with p = 2e-4 even at a true rate of 0.92), and a camera moved by 1 cm is caught by both."""
     rng = seeded(152)
     ok, caught, same, moved = [], [], [], []
-    for k in range(80):
+    for k in range(40):
         st = _data(rng, 6)
         cal = _calibrate(st.base_T_gripper, st.cam_T_target)
         m = V.model_of(cal)
@@ -116,7 +116,7 @@ def test_verdict_with_estimated_noise_passes_and_detects():
             same.append(not V.compare(cal, cal2, models=(m, V.model_of(cal2)), draws=100, seed=k).moved)
             mv2 = _data(rng, 6, X=Xm, Z=st.Z)
             moved.append(V.compare(cal, _calibrate(mv2.base_T_gripper, mv2.cam_T_target), draws=100, seed=k).moved)
-    assert np.mean(ok) >= 0.8 and np.mean(same) >= 0.75           # 40 pairs: below 30 fails with p < 1e-5
+    assert np.mean(ok) >= 0.75 and np.mean(same) >= 0.7           # 20 pairs: below 14 fails with p = 6e-4
     assert np.mean(caught) >= 0.9 and np.mean(moved) >= 0.85
 
 

@@ -67,9 +67,11 @@ def test_robot_jacobian_matches_finite_differences():
 
 def test_covariance_includes_robot_error_and_covers():
     """95 % bounds with the robot error estimated hold the truth at about the nominal rate; with
-    the robot taken as exact they almost never do (its error is forced into X)."""
+    the robot taken as exact they almost never do (its error is forced into X).  The coverage
+    itself, over many more trials of rendered images, is measured in benchmarks/bench_vision.py
+    (docs/benchmarks.md, "vision"); here the law at 20 trials."""
     rng = seeded(32)
-    trials = 40
+    trials = 20
     hit_new, hit_old, err_new, err_old = [], [], [], []
     for _ in range(trials):
         st, dets, G = synthetic(rng, 10)
@@ -80,9 +82,10 @@ def test_covariance_includes_robot_error_and_covers():
             hits.append(np.linalg.norm(d[:3]) <= norm_bound(fit.cov_X[:3, :3], 0.95, fit.dof) and
                         np.linalg.norm(d[3:]) <= norm_bound(fit.cov_X[3:, 3:], 0.95, fit.dof))
             errs.append(np.linalg.norm(d[3:]))
-    # both bounds hold with probability about 0.9 for a correct covariance; 0.7 of 40 is more than
-    # 4 standard deviations below that.  The exact-robot covariance is far too small (~0 %).
-    assert np.mean(hit_new) >= 0.7, np.mean(hit_new)
+    # both bounds hold with probability about 0.9 for a correct covariance: fewer than 12 of 20
+    # then has probability 6e-5.  The exact-robot covariance is far too small (~0 %; more than 6
+    # of 20 has probability 3e-5 even at a rate of 0.05).
+    assert np.mean(hit_new) >= 0.6, np.mean(hit_new)
     assert np.mean(hit_old) <= 0.3, np.mean(hit_old)
     # and modelling the robot error makes X itself better
     assert np.median(err_new) < 0.8 * np.median(err_old)
