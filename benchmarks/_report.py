@@ -20,6 +20,23 @@ absolute times on a shared machine are noisy.  Re-run a section with the command
 """
 
 
+def code_version() -> str:
+    """The commit the numbers come from (``+ local changes`` when the tree differs from it), so
+    that a section left from older code is seen as such: a table re-run on newer code is not
+    expected to reproduce it, however fixed its seeds."""
+    import subprocess
+
+    root = DOC.parents[1]
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                             timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "src", "benchmarks"], cwd=root,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "commit unknown"
+    return f"commit {rev}{' + local changes' if dirty else ''}" if rev else "commit unknown"
+
+
 def machine() -> str:
     import numpy, scipy
     try:
@@ -27,8 +44,10 @@ def machine() -> str:
         cv = cv2.__version__
     except ImportError:
         cv = "not installed"
-    return (f"{time.strftime('%Y-%m-%d')}, {platform.machine()}, {os.cpu_count()} CPUs, Python "
-            f"{platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}, OpenCV {cv}")
+    blas = os.environ.get("OPENBLAS_CORETYPE")
+    return (f"{time.strftime('%Y-%m-%d')}, {code_version()}, {platform.machine()}, {os.cpu_count()} CPUs, Python "
+            f"{platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}, OpenCV {cv}"
+            + (f", OPENBLAS_CORETYPE={blas}" if blas else ""))
 
 
 def write_section(name: str, markdown: str) -> None:

@@ -5,6 +5,11 @@ docs/benchmarks.md).  Each seed simulates a robot visiting 12 look-at stations (
 1.5 s minimum-jerk moves, about 29 s of data) with independent per-sample pose noise; the
 offset is estimated by angular-speed cross-correlation alone (no X), then refined jointly
 with X (:func:`handeye.timesync.synchronize`, ``refine_with_X=True``).
+
+Every draw is seeded, so the table is a function of the code: the section names the commit it
+was run on.  (The section of 2026-12-12 did not reproduce later because simulate, se3 and noise
+changed on 2026-12-15 and it was not re-run: the old tree still gives its numbers bit for bit,
+with OPENBLAS_CORETYPE set or unset.)
 """
 
 from __future__ import annotations
@@ -102,7 +107,9 @@ def main(argv=None) -> None:
         print(level, "xc max |err| ms", np.abs(xc).max() * 1e3, "joint", np.abs(jt).max() * 1e3)
     md = (f"## Time alignment (`benchmarks/bench_timesync.py`)\n\n{machine()}\n\n"
           f"Simulated streams: robot 100 Hz, camera 30 Hz, true offset {OFFSET * 1e3:.0f} ms "
-          f"(`t_robot = t_sensor + offset`), 12 stations, about 29 s, {len(SEEDS)} seeds per row. "
+          f"(`t_robot = t_sensor + offset`), 12 stations, about 29 s, {len(SEEDS)} seeds per row "
+          f"(seeds {SEEDS.start}-{SEEDS.stop - 1}, dropouts drawn from 1000 + seed): a re-run on the commit named "
+          "above reproduces the table exactly (the times below vary), a run on other code need not. "
           "Errors are estimate minus truth in milliseconds; 'reported std' is the median standard error the "
           "estimator states; 'z rms' is the rms of error / reported std (1 means the stated uncertainty is right, "
           "below 1 conservative).\n\n"

@@ -2,8 +2,8 @@
 
 ``.ci/lower-bounds.txt`` pins every dependency that pyproject.toml declares (runtime and every
 extra) at exactly its declared lower bound; ``.ci/run`` installs the test extra with those pins and
-runs the suite there.  Every declared requirement must carry a ``>=`` lower bound, and a bound
-declared in two extras must be the same bound.
+runs the suite there.  Every declared requirement must carry a ``>=`` lower bound, and every extra
+states the bound the test extra tests.
 """
 
 from __future__ import annotations
@@ -21,15 +21,38 @@ def _norm(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
 
 
-def _declared() -> dict[str, str]:
+def _groups() -> dict[str, dict[str, str]]:
+    """``{group: {name: lower bound}}`` for the runtime dependencies ("") and every extra."""
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    reqs = list(meta["dependencies"]) + [r for extra in meta["optional-dependencies"].values() for r in extra]
+    groups = {"": meta["dependencies"], **meta["optional-dependencies"]}
+    out: dict[str, dict[str, str]] = {}
+    for group, reqs in groups.items():
+        out[group] = {}
+        for r in reqs:
+            m = re.fullmatch(r"\s*([A-Za-z0-9_.\-]+)\s*>=\s*([0-9][0-9.]*)\s*", r)
+            assert m, f"{r!r}: every dependency is declared as 'name>=lower bound' and nothing else"
+            out[group][_norm(m[1])] = m[2]
+    return out
+
+
+def _v(version: str) -> tuple:
+    return tuple(int(p) for p in version.split("."))
+
+
+def _declared() -> dict[str, str]:
+    """What ``pip install -c .ci/lower-bounds.txt ".[test]"`` must get: for each package of the
+    runtime and the test extra, the higher of its bounds there (the test extra may need more than
+    the library, e.g. numpy 2 for OpenCV 5).  Every other extra states the same bound."""
+    groups = _groups()
     bounds: dict[str, str] = {}
-    for r in reqs:
-        m = re.fullmatch(r"\s*([A-Za-z0-9_.\-]+)\s*>=\s*([0-9][0-9A-Za-z.]*)\s*", r)
-        assert m, f"{r!r}: every dependency is declared as 'name>=lower bound' and nothing else"
-        name, low = _norm(m[1]), m[2]
-        assert bounds.setdefault(name, low) == low, f"{name}: two lower bounds, {bounds[name]} and {low}"
+    for name, low in [*groups[""].items(), *groups["test"].items()]:
+        if name not in bounds or _v(low) > _v(bounds[name]):
+            bounds[name] = low
+    for group, reqs in groups.items():
+        for name, low in reqs.items():
+            assert name in bounds, f"extra {group!r}: {name} is not in the test extra, so CI never tests it"
+            if group not in ("", "test"):
+                assert low == bounds[name], f"extra {group!r}: {name}>={low}, but the test extra's bound is {bounds[name]}"
     return bounds
 
 
