@@ -5,10 +5,16 @@ docs/benchmarks.md).  Each seed simulates a robot visiting 12 look-at stations (
 1.5 s minimum-jerk moves, about 29 s of data) with independent per-sample pose noise; the
 offset is estimated by angular-speed cross-correlation alone (no X), then refined jointly
 with X (:func:`handeye.timesync.synchronize`, ``refine_with_X=True``).
+
+Every draw is seeded, so the table is a function of the code: the section names the commit it
+was run on.  (The section of 2026-12-12 did not reproduce later because simulate, se3 and noise
+changed on 2026-12-15 and it was not re-run: the old tree still gives its numbers bit for bit,
+with OPENBLAS_CORETYPE set or unset.)
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -85,7 +91,10 @@ def row(name, err, std):
             f"{int(np.sum(a < 2.0))}/{len(a)}", float(np.median(std) * 1e3), float(np.sqrt(np.mean((err / std) ** 2)))]
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 epilog="Writes the 'timesync' section of docs/benchmarks.md.")
+    ap.parse_args(argv)
     rows, extra = [], []
     for level, noise in LEVELS.items():
         xc, xs, jt, js, txc, tj, xe = run_level(noise)
@@ -98,7 +107,9 @@ def main() -> None:
         print(level, "xc max |err| ms", np.abs(xc).max() * 1e3, "joint", np.abs(jt).max() * 1e3)
     md = (f"## Time alignment (`benchmarks/bench_timesync.py`)\n\n{machine()}\n\n"
           f"Simulated streams: robot 100 Hz, camera 30 Hz, true offset {OFFSET * 1e3:.0f} ms "
-          f"(`t_robot = t_sensor + offset`), 12 stations, about 29 s, {len(SEEDS)} seeds per row. "
+          f"(`t_robot = t_sensor + offset`), 12 stations, about 29 s, {len(SEEDS)} seeds per row "
+          f"(seeds {SEEDS.start}-{SEEDS.stop - 1}, dropouts drawn from 1000 + seed): a re-run on the commit named "
+          "above reproduces the table exactly (the times below vary), a run on other code need not. "
           "Errors are estimate minus truth in milliseconds; 'reported std' is the median standard error the "
           "estimator states; 'z rms' is the rms of error / reported std (1 means the stated uncertainty is right, "
           "below 1 conservative).\n\n"
