@@ -229,7 +229,10 @@ def test_ctrl_c_in_a_real_process_exits_130(tmp_path):
     code = (f"import sys; sys.path.insert(0, {SRC!r}); import handeye.cli.methods as c, time\n"
             "def slow(args):\n    print('ready', flush=True); time.sleep(60)\n"
             "c._run_methods = slow\nfrom handeye.cli import main\nsys.exit(main(['methods']))\n")
-    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # SIGINT as a terminal delivers it (a background job inherits it ignored: then Python never
+    # raises KeyboardInterrupt, and the child would sleep through the signal)
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert p.stdout.readline().strip() == b"ready"
     time.sleep(0.1)
     p.send_signal(signal.SIGINT)

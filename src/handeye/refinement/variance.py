@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import noise as _noise
+from ..errors import HandEyeError
 from . import _kernels
 
 
@@ -127,7 +128,7 @@ def _scoring_solve(F, g, floor, theta=None, held=None):
     K = len(g)
     floor = np.broadcast_to(np.asarray(floor, float), (K,))
     if held is not None and theta is None:
-        raise ValueError("held components need the current components theta")
+        raise HandEyeError("_scoring_solve: held components need the current components theta")
     base = np.array(floor if theta is None else theta, float)
     free = _free_components(F, g, held)
     if not free.any():
