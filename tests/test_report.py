@@ -86,7 +86,7 @@ def test_sensitivity_section_is_tables_and_plots(data):
         svg = _svg(html, sid)
         bars = re.findall(r'<rect class="bar (?:pos|neg)"[^>]*><title>station (\d+): ([-+0-9.e]+) %</title>', svg)
         assert sorted(int(b[0]) for b in bars) == list(range(1, 11))
-        by = {r["station"] + 1: 100 * r[key] for r in sens["influence"]}
+        by = {r["station"]: 100 * r[key] for r in sens["influence"]}
         for st, val in bars:
             assert abs(float(val) - by[int(st)]) <= 1e-3 * max(1.0, abs(by[int(st)]))
         assert ('class="bar neg"' in svg) == any(v < 0 for v in by.values())
@@ -271,16 +271,17 @@ def test_essential_stations_are_flagged_and_the_index_base_is_honoured(data):
     d = copy.deepcopy(data)
     infl = d["sensitivity"]["influence"]
     infl[0].update(essential=True, influence_rot=None, influence_trans=None)
-    s0 = infl[0]["station"]
+    s1 = infl[0]["station"]                     # the study counts its stations from 1 (station_index_base: 1)
+    assert d["sensitivity"]["station_index_base"] == 1
     html = render_report(d)
     svg = _svg(html, "sensitivity-influence-rot")
-    assert svg.count('class="bar flagged"') == 1 and f"station {s0 + 1}: essential" in svg
-    assert f"Essential: station {s0 + 1} " in html
-    # a file that already counts its stations from 1 is not shifted again
+    assert svg.count('class="bar flagged"') == 1 and f"station {s1}: essential" in svg
+    assert f"Essential: station {s1} " in html
+    # an older file that counts its stations from 0 (no station_index_base) gives the same report
     for key in ("influence", "data_influence"):
         for r in d["sensitivity"][key]:
-            r["station"] += 1
-    d["sensitivity"]["station_index_base"] = 1
+            r["station"] -= 1
+    del d["sensitivity"]["station_index_base"]
     again = render_report(d)
     assert _svg(again, "sensitivity-influence-rot") == svg
     assert _svg(again, "sensitivity-data-influence-rot") == _svg(html, "sensitivity-data-influence-rot")

@@ -113,10 +113,12 @@ def test_robust_closed_form_only():
 
 
 def test_too_few_stations_raise():
+    """The sampler itself refuses; calibrate(robust=True) falls back to the plain fit with a
+    warning (tests/test_smalls.py)."""
     rng = seeded(7)
     st = simulate.stations(rng, 5)
     with pytest.raises(HandEyeError, match="at least 6 stations"):
-        handeye.calibrate(st.base_T_gripper, st.cam_T_target, robust=True)
+        robust.ransac(st.base_T_gripper, st.cam_T_target)
 
 
 def test_repeated_stations_do_not_break_the_sampling():

@@ -165,7 +165,7 @@ def test_essential_station_is_flagged_by_leave_one_out():
     X, Z = simulate.stations(seeded(0), 3).X, se3.make(np.eye(3), [0.5, 0, -0.2])
     res = handeye.sensitivity(G, noise=NOISE, X=X, Z=Z, trials=50, influence_trials=50)
     essential = [r["station"] for r in res.influence if r["essential"]]
-    assert 3 in essential
+    assert 4 in essential                     # station 4 (index 3): stations are named from 1
 
 
 def test_orbit_stations_have_the_requested_motions():
@@ -214,7 +214,7 @@ def test_leave_one_out_equals_separate_runs_on_the_same_draws(st):
     res = handeye.sensitivity(st.base_T_gripper, noise=NOISE, X=st.X, Z=st.Z, trials=40, seed=shifted(3),
                               influence_trials=40, predict_first_order=False)
     z = seeded(3).standard_normal((40, 10, 12)) * NOISE.sigmas
-    rows = {r["station"]: r for r in res.influence}
+    rows = {r["station"] - 1: r for r in res.influence}      # rows name stations from 1
     for s in (0, 7):
         keep = np.delete(np.arange(10), s)
         G, C = st.base_T_gripper[keep], st.cam_T_target[keep]

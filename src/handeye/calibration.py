@@ -162,7 +162,9 @@ def calibrate(
         Robust loss of the refinement.
     robust : bool
         Reject outlier stations (RANSAC over stations, :mod:`handeye.robust`), then refine on
-        the inliers; the result's ``inliers`` and ``rejected`` say which and why.
+        the inliers; the result's ``inliers`` and ``rejected`` say which and why.  Below
+        :data:`handeye.robust.MIN_STATIONS` stations no rejection is possible: the plain fit is
+        returned, with a warning that says so.
     estimate_scale : bool
         The sensor translations are known only up to scale (structure-from-motion, visual
         odometry): estimate the scale with X (``result.scale``).
@@ -172,7 +174,9 @@ def calibrate(
         ``4``: a robot that turns the tool about one axis only (SCARA, 4-axis palletizer;
         :mod:`handeye.reduced`).  Its data cannot determine how far X sits along that axis
         (Zhuang & Roth 1991, Lemma 2); everything else is estimated, and that one value is
-        taken from ``camera_z``.
+        taken from ``camera_z``.  The closed form is then the 4-DOF one on the absolute poses
+        (``result.method`` is ``"reduced"``): a ``method`` or ``pairing`` of the six-axis motion
+        solvers is refused.
     camera_z : float
         With ``dof=4``: the z coordinate (metres) of X's translation in X's parent frame (the
         camera's height above the flange, eye-in-hand, or above the robot base, eye-to-hand),
@@ -195,7 +199,7 @@ def calibrate(
     OptionError
         An unknown option value, or an option that does not apply: ``loss`` or ``noise`` with
         ``refine=False``, ``seed`` without ``robust=True``, ``reference`` without
-        ``pairing="reference"``.
+        ``pairing="reference"``, ``method`` or ``pairing`` with ``dof=4``.
     PoseError, DegenerateMotionError, AmbiguousSolutionError, SolverError
         Invalid poses; data that do not determine X.
 
@@ -226,7 +230,9 @@ def calibrate(
     # products of these (handeye.motions), shared by every check, the solver and the diagnostics
     qG, qC = se3.quat_from_matrix(G[:, :3, :3]), se3.quat_from_matrix(C[:, :3, :3])
     _check_stations_move(G, qG)
-    reduced_opts = _reduced_options(dof, camera_z, estimate_scale, camera_yaw)
+    reduced_opts = _reduced_options(dof, camera_z, estimate_scale, camera_yaw, method, pairing)
+    if reduced_opts is not None:
+        method = reduced_opts["method"]          # the method actually used: the 4-DOF closed form
     noise = as_noise(noise)                 # a Noise: given, or the components to estimate
     n = len(G)
     inl = np.ones(n, bool)
@@ -238,6 +244,13 @@ def calibrate(
 
     test = None
     robust_note = None
+    if robust and n < _robust.MIN_STATIONS:
+        # too few stations to tell outliers from inliers, yet enough for the plain fit: that fit,
+        # said so, rather than no calibration at all
+        robust_note = (f"robust=True: robust rejection needs at least {_robust.MIN_STATIONS} stations to tell "
+                       f"outliers from inliers, got {n}: it was not done, every station is kept (the plain fit); "
+                       "record more stations to screen them for outliers")
+        robust = False
     if robust and refine:
         fit, inl, test, ok = _robust.select(fit_on, G, C, setup=setup, noise=noise, seed=seed)
         if not ok:
@@ -339,8 +352,10 @@ def _poor_fit(rot_deg: np.ndarray, trans_mm: np.ndarray, cam_T_target: np.ndarra
             "doctor' (inverted poses, units, setup) or reject outlier stations with robust=True")
 
 
-def _reduced_options(dof, camera_z, estimate_scale, camera_yaw=None) -> dict | None:
-    """Check ``dof`` / ``camera_z`` / ``camera_yaw`` (:func:`calibrate`); ``None`` for the full problem."""
+def _reduced_options(dof, camera_z, estimate_scale, camera_yaw=None, method=DEFAULT_METHOD,
+                     pairing="auto") -> dict | None:
+    """Check ``dof`` / ``camera_z`` / ``camera_yaw`` (:func:`calibrate`) and, with ``dof=4``, that no
+    six-axis ``method`` / ``pairing`` was asked for; ``None`` for the full problem."""
     from . import reduced
     from .errors import OptionError
 
@@ -348,6 +363,8 @@ def _reduced_options(dof, camera_z, estimate_scale, camera_yaw=None) -> dict | N
                                  "axis determine (from CAD or a touch measurement)")
     if opts is None:
         return None
+    reduced.check_motion_options(method, pairing)
+    opts["method"] = reduced.METHOD
     if estimate_scale:
         raise OptionError("estimate_scale is not available with dof=4: the 4-DOF closed form that starts the "
                           "refinement assumes metric sensor translations (the default scale check still runs)")
@@ -657,6 +674,7 @@ def resolve(calibration: Calibration, base_T_gripper=None, cam_T_target=None, *,
     ``noise``, ``loss``, ``robust``, ``estimate_scale``, ``seed``).  ``source`` and ``added``
     name the stored and the added stations in error messages (e.g. their file names).
     """
+    from . import reduced
     from .errors import UsageError
 
     if calibration.base_T_gripper is None or calibration.cam_T_target is None:
@@ -672,7 +690,11 @@ def resolve(calibration: Calibration, base_T_gripper=None, cam_T_target=None, *,
         n_old = len(G)
         G, C = np.concatenate([G, Ga]), np.concatenate([C, Ca])
         _refuse_repeated_stations(G, C, n_old, source, added)
-    return calibrate(G, C, setup=calibration.setup, method=method or calibration.method,
+    if method is None:
+        method = calibration.method
+        if method == reduced.METHOD and options.get("dof", 6) != 4:
+            method = DEFAULT_METHOD              # a 4-DOF result re-solved as a six-axis one
+    return calibrate(G, C, setup=calibration.setup, method=method,
                      pairing=pairing or calibration.pairing, **options)
 
 

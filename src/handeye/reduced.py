@@ -61,6 +61,28 @@ MAX_AXIS_TILT_DEG = 60.0
 MAX_PHI_STD_DEG = 5.0
 
 
+#: The name of the 4-DOF closed form (:func:`closed_form`): the ``method`` a 4-DOF calibration or
+#: study reports (it is not one of the registered AX = XB solvers, which need six-axis motions).
+METHOD = "reduced"
+
+
+def check_motion_options(method, pairing) -> None:
+    """Refuse, with ``dof=4``, a ``method`` or ``pairing`` of the six-axis motion solvers: the 4-DOF
+    closed form solves the absolute poses, so it could not honour them.  ``method`` may be the
+    default (:data:`handeye.solve.DEFAULT_METHOD`, what a caller passes when none was chosen) or
+    :data:`METHOD`; ``pairing`` must be ``"auto"`` (the pairing of the motion diagnostics)."""
+    from .errors import OptionError
+    from .solve import DEFAULT_METHOD
+
+    if method not in (DEFAULT_METHOD, METHOD):
+        raise OptionError(f"method={method!r} does not apply with dof=4: the six-axis motion solvers cannot solve a "
+                          f"4-axis robot's data (Zhuang & Roth 1991, Lemma 2 fails); the 4-DOF closed form "
+                          f"(method {METHOD!r}, docs/reduced.md) is used: drop the method")
+    if pairing != "auto":
+        raise OptionError(f"pairing={pairing!r} does not apply with dof=4: the 4-DOF closed form solves the absolute "
+                          "poses, no motions are paired: drop the pairing")
+
+
 def check_options(dof, camera_z=None, camera_yaw=None, *, camera_z_why: str | None = None) -> dict | None:
     """Check the reduced-model options of :func:`handeye.calibrate` and :func:`handeye.sensitivity`:
     ``None`` for the full problem (``dof=6``), else ``{"dof": 4, "camera_z": metres or None,

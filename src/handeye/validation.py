@@ -79,13 +79,14 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import se3
 from .motions import robot_poses
-from .errors import HandEyeError, UsageError
+from .errors import HandEyeError, HandEyeWarning, UsageError
 
 #: Level of the verdicts: a consistent calibration passes with probability about 1 - ALPHA.
 ALPHA = 0.05
@@ -582,6 +583,9 @@ class Validation:
     level: float = ALPHA
     stations: list = field(default_factory=list)       # 1-based station numbers
     notes: list = field(default_factory=list)
+    # new stations that repeat the calibration's own (1-based, ``stations`` numbering; with the
+    # calibration station each repeats, 1-based): no independent check (:func:`own_stations`)
+    own_stations: list = field(default_factory=list)
     target_moved: bool = False
     Z_new: np.ndarray | None = None
     noise_scale: float = 1.0          # lam of Q / dof ~ lam F(dof, dof_noise)
@@ -630,6 +634,13 @@ class Validation:
             "verdict": self.verdict,
             "notes": list(self.notes),
         }
+        if self.own_stations:
+            out["calibration_stations_repeated"] = {
+                "what": "stations (1-based) that repeat a station of the calibration itself (robot and sensor poses "
+                        "equal): the calibration was fitted to them, so this is not an independent check and the "
+                        "statistics are optimistic",
+                "stations": [int(k) for k, _ in self.own_stations],
+                "calibration_stations": [int(f) for _, f in self.own_stations]}
         if self.statistic_change is not None:
             out["test"]["parts"] = {
                 "all": {"what": "summed Mahalanobis distance of the prediction errors (every direction)",
@@ -757,6 +768,7 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
     if M < 1 or (target_moved and M < 2):
         raise HandEyeError(f"{M} new station(s): validation needs at least {2 if target_moved else 1}"
                            + (" when the target moved (its pose is re-estimated from them)" if target_moved else ""))
+    own = own_stations(cal, G, C)
     J, Jg, Js, r = m.jacobians(G, C)
     r_new = r
     Mk = m.components(Jg, Js)
@@ -833,14 +845,48 @@ def validate(calibration, base_T_gripper, cam_T_target, *, noise=None, target_mo
     if m.source and "estimated from the calibration's stations" in m.source:
         notes.append("the calibration holds no pose-level noise model (image calibration): "
                      "the pose noise was estimated from its stations at its X and Z")
+    if len(own):
+        notes.insert(0, _own_note(own, M))
+        warnings.warn(notes[0], HandEyeWarning, stacklevel=2)
     rot, tr = _errors(r)
     return Validation(kind="new_stations", setup=m.setup, n_stations=M, rotation_deg=rot, translation_mm=tr,
                       bound_rotation_deg=br, bound_translation_mm=bt, mahalanobis2=d2, p_station=p_st,
                       calibration_share=share, statistic=Q, dof=dofQ, dof_noise=nu, p_value=p, test=test,
                       consistent=bool(p >= level), level=level, stations=list(range(1, M + 1)), notes=notes,
                       target_moved=target_moved, Z_new=Z_new, noise_scale=lam,
+                      own_stations=[(int(j) + 1, int(f) + 1) for j, f in own],
                       p_all=pQ, statistic_change=T, dof_change=dofT, p_change=pT, X_change=delta[:6],
                       X_change_cov=A_pinv[:6, :6] if rank >= n_tested else None)
+
+
+def own_stations(calibration, base_T_gripper, cam_T_target) -> np.ndarray:
+    """New stations that repeat the calibration's own: ``(K, 2)`` pairs ``(new, calibration)`` of
+    0-based indices, robot and sensor poses both equal to
+    :data:`handeye.diagnostics.DUPLICATE_TOL` (:func:`handeye.diagnostics.duplicate_stations`);
+    empty when the calibration holds no stations."""
+    from .diagnostics import duplicate_stations
+
+    G0, C0 = getattr(calibration, "base_T_gripper", None), getattr(calibration, "cam_T_target", None)
+    if G0 is None or C0 is None or not len(G0):
+        return np.zeros((0, 2), int)
+    n = len(G0)
+    G, C = np.asarray(base_T_gripper, float), np.asarray(cam_T_target, float)
+    # the calibration's stations first: a new station that repeats one is (repeat >= n, first < n)
+    dup = duplicate_stations(np.concatenate([np.asarray(G0, float), G]), np.concatenate([np.asarray(C0, float), C]))
+    dup = dup[(dup[:, 0] >= n) & (dup[:, 1] < n)]
+    return np.stack([dup[:, 0] - n, dup[:, 1]], axis=1) if len(dup) else np.zeros((0, 2), int)
+
+
+def _own_note(own: np.ndarray, M: int) -> str:
+    from .diagnostics import DUPLICATE_TOL
+
+    listed = ", ".join(f"{j + 1} = {f + 1}" for j, f in own[:5]) + (", ..." if len(own) > 5 else "")
+    which = f"all {M} stations are" if len(own) == M else f"{len(own)} of the {M} stations are"
+    return (f"not an independent check: {which} the calibration's own (robot and sensor poses equal to "
+            f"{DUPLICATE_TOL:g} to its stations; validated = calibration station: {listed}). The calibration was "
+            "fitted to them, so their prediction errors are smaller than a new station's and the verdict is "
+            "optimistic; validate on stations recorded apart from the calibration (the result's leave-one-out "
+            "cross-validation is the check on its own stations)")
 
 
 def _retract(T, d):

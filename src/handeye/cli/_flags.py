@@ -34,6 +34,8 @@ PARAMETER_FLAGS = {
     "estimate_scale": "--estimate-scale",
     "camera_yaw": "--camera-yaw",
     "refine": "--no-refine",             # refine=False
+    "method": "--method",
+    "pairing": "--pairing",
 }
 #: Options whose parameter is False in the library's words (``refine=False`` is ``--no-refine``).
 NEGATED = {"refine"}

@@ -118,6 +118,19 @@ def _add_estimation(p) -> None:
                         "X's rotation in X's parent frame (R = Rz(yaw) Ry(pitch) Rx(roll), ROS rpy), degrees, from CAD")
 
 
+def _refuse_motion_options(args) -> None:
+    """With --dof 4: a six-axis --method / --pairing, which the 4-DOF closed form cannot honour, is
+    refused rather than ignored (:func:`handeye.reduced.check_motion_options`)."""
+    from .. import reduced
+    from ..errors import OptionError
+
+    try:
+        reduced.check_motion_options(getattr(args, "method", None) or reduced.METHOD,
+                                     getattr(args, "pairing", None) or "auto")
+    except OptionError as e:
+        raise UsageError(str(e).replace("dof=4", "--dof 4")) from None
+
+
 def _estimation(args) -> dict:
     """calibrate() keywords from the estimation options (degrees and mm converted to rad and m)."""
     noise = args.noise
@@ -144,6 +157,8 @@ def _estimation(args) -> dict:
         raise UsageError("--dof 4 needs --camera-z METRES: the z coordinate of X's translation in X's parent frame, "
                          "which no data of a robot turning about one axis determine (docs/reduced.md)")
     reduced = {"dof": 4, "camera_z": args.camera_z} if args.dof == 4 else {}
+    if args.dof == 4:
+        _refuse_motion_options(args)
     if args.dof == 4 and getattr(args, "camera_yaw", None) is not None:
         import math
 
@@ -221,10 +236,7 @@ def _reduced_study(args) -> dict:
         raise UsageError("--camera-yaw goes with --dof 4 (a 6-axis robot's data determine X completely)")
     if args.dof != 4:
         return {}
-    for flag, value, default in (("--method", args.method, "zhuang_roth"), ("--pairing", args.pairing, "auto")):
-        if value != default:
-            raise UsageError(f"{flag} {value} does not apply with --dof 4: the 4-DOF closed form solves the absolute "
-                             "poses (the 6-DOF motion solvers cannot solve a 4-axis robot's data)")
+    _refuse_motion_options(args)
     out = {"dof": 4, "camera_z": args.camera_z}
     if getattr(args, "camera_yaw", None) is not None:
         import math

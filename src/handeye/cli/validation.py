@@ -151,7 +151,8 @@ def _run_validate(args) -> int:
             "units": {"rotation": "deg", "translation": "mm"}, **v.to_dict()}
     _write(args, data, [args.result, *inputs.values()])
     if args.quiet:
-        print(f"validation: {v.verdict}")
+        own = " (not an independent check: the calibration's own stations)" if v.own_stations else ""
+        print(f"validation: {v.verdict}{own}")
     else:
         print(v.summary())
     return 0 if v.consistent else 1

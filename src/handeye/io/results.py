@@ -408,11 +408,13 @@ def _cross_validation(v, n: int | None) -> dict:
 
 def _method(v) -> str:
     from .. import solvers
+    from ..reduced import METHOD as REDUCED
 
     m = _str(v, "method", max_len=200)
     base = m.split(" + ")[0].strip()
-    if base not in solvers.names():
-        raise _Bad("method", f"unknown method {m!r}; known methods: {', '.join(solvers.names())}")
+    known = (*solvers.names(), REDUCED)          # a registered solver, or the 4-DOF closed form (dof=4)
+    if base not in known:
+        raise _Bad("method", f"unknown method {m!r}; known methods: {', '.join(known)}")
     return m
 
 

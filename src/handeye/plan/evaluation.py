@@ -202,13 +202,11 @@ def evaluate_plan(
 def _evaluate_reduced(G, C, X, Z, noise, setup, method, pairing, dof, frame) -> PlanEvaluation:
     """:func:`evaluate_plan` with ``dof=4``."""
     from .. import reduced
-    from ..errors import HandEyeError, OptionError
+    from ..errors import HandEyeError
     from .information import estimated_parameters
 
     estimated_parameters(dof)                                        # checks dof
-    if method != DEFAULT_METHOD or pairing != "auto":
-        raise OptionError(f"method={method!r} / pairing={pairing!r} do not apply with dof=4: the plan is judged by "
-                          "the 4-DOF closed form on the absolute poses")
+    reduced.check_motion_options(method, pairing)      # the plan is judged by the 4-DOF closed form
     expl: list[str] = []
     back = np.flatnonzero(~sees_front(C))
     if len(back):

@@ -162,9 +162,14 @@ def choose_poses(
         estimates it); the 6-DOF closed-form solvers do not apply, so there are no solver-aware
         passes and the plan's :func:`evaluate_plan` is the 4-DOF one.  With ``dof=6``, candidates
         that leave a direction of X undetermined (all rotations about one axis) are refused.
+        With ``dof=4`` a ``method`` or ``pairing`` of the six-axis solvers is refused.
     """
     noise = as_noise(noise)
     setup = motions.normalize_setup(setup)
+    if dof == 4:
+        from .. import reduced
+
+        reduced.check_motion_options(method, pairing)      # nothing here could honour them
     if criterion not in CRITERIA:
         raise HandEyeError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
     Gc, Cc = ideal_stations(candidates, X, Z, setup)

@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 
-from .. import diagnostics, motions, se3, solvers
+from .. import diagnostics, motions, reduced, se3, solvers
 from ..solve import solve_axxb
 from ..errors import DegenerateMotionError, HandEyeError
 
@@ -97,8 +97,9 @@ def _check_geometry(G: np.ndarray, C: np.ndarray, pairs: np.ndarray, setup: str)
         return diagnostics.check_motions(m, emit=False)
 
 
-#: The solver of a 4-DOF study (``sensitivity(dof=4)``): :func:`handeye.reduced.closed_form`.
-REDUCED_METHOD = "reduced"
+#: The solver of a 4-DOF study (``sensitivity(dof=4)``): :func:`handeye.reduced.closed_form`
+#: (:data:`handeye.reduced.METHOD`, the name ``calibrate(dof=4)`` reports too).
+REDUCED_METHOD = reduced.METHOD
 
 
 #: With ``dof=4`` the noise-free robot rotations must share one axis to within this rms angle

@@ -1,4 +1,8 @@
-"""Leave-one-out influence of each station (simulated and on the recorded data)."""
+"""Leave-one-out influence of each station (simulated and on the recorded data).
+
+Rows name their station from 1 (``"station": 1`` is the first pose of the input), as every
+message, summary and report does; :class:`handeye.study.SensitivityResult` writes
+``station_index_base: 1`` with them."""
 
 from __future__ import annotations
 
@@ -46,10 +50,10 @@ def _influence(G, C, X, pairs_pairing, setup, method, noise_z, base_rot, base_tr
             med_t[g0:g0 + group] = np.median(np.linalg.norm(et, axis=-1), axis=0)
     for s in range(N):
         if not ok[s]:
-            rows.append({"station": s, "essential": True, "influence_rot": None, "influence_trans": None})
+            rows.append({"station": s + 1, "essential": True, "influence_rot": None, "influence_trans": None})
             continue
         k = int(np.searchsorted(idx, s))
-        rows.append({"station": s, "essential": False,
+        rows.append({"station": s + 1, "essential": False,
                      "median_rot_deg_without": float(med_r[k]), "median_trans_mm_without": float(med_t[k]),
                      "influence_rot": float(med_r[k] / base_rot - 1.0),
                      "influence_trans": float(med_t[k] / base_trans - 1.0)})
@@ -71,7 +75,7 @@ def _data_influence(G, recorded, setup, method, pairing, X_full):
     except HandEyeError:
         return None
     er, et = x_errors(Xs, X_full)
-    rows = [{"station": s, "change_rot_deg": float(np.linalg.norm(er[s])),
+    rows = [{"station": s + 1, "change_rot_deg": float(np.linalg.norm(er[s])),
              "change_trans_mm": float(np.linalg.norm(et[s]))} for s in range(N)]
     rows.sort(key=lambda r: -(r["change_rot_deg"] + r["change_trans_mm"]))
     return rows
@@ -102,10 +106,10 @@ def _influence_reduced(G, C, X, setup, camera_z, noise_z, base_rot, base_trans, 
     rows = []
     for s in range(N):
         if N - 1 < 3 or not np.median(phi[:, s]) <= MAX_PHI_STD_DEG:
-            rows.append({"station": s, "essential": True, "influence_rot": None, "influence_trans": None})
+            rows.append({"station": s + 1, "essential": True, "influence_rot": None, "influence_trans": None})
             continue
         r, t = float(np.median(med_r[:, s])), float(np.median(med_t[:, s]))
-        rows.append({"station": s, "essential": False, "median_rot_deg_without": r, "median_trans_mm_without": t,
+        rows.append({"station": s + 1, "essential": False, "median_rot_deg_without": r, "median_trans_mm_without": t,
                      "influence_rot": float(r / base_rot - 1.0), "influence_trans": float(t / base_trans - 1.0)})
     rows.sort(key=lambda r: np.inf if r["essential"] else r["influence_rot"] + r["influence_trans"])
     return rows
@@ -125,7 +129,7 @@ def _data_influence_reduced(G, recorded, setup, camera_z, X_full, axis, camera_y
     if not np.all(np.isfinite(phi)):
         return None
     er, et = x_errors(Xs, X_full)
-    rows = [{"station": s, "change_rot_deg": float(np.linalg.norm(er[s])),
+    rows = [{"station": s + 1, "change_rot_deg": float(np.linalg.norm(er[s])),
              "change_trans_mm": float(np.linalg.norm(perpendicular(et[s], axis)))} for s in range(N)]
     rows.sort(key=lambda r: -(r["change_rot_deg"] + r["change_trans_mm"]))
     return rows

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..solve import DEFAULT_METHOD
-from ..errors import DegenerateMotionError, HandEyeError, OptionError
+from ..errors import DegenerateMotionError, HandEyeError
 from .batch import (
     _check_geometry,
     reduced_geometry,
@@ -137,12 +137,7 @@ def _study_dof(dof, camera_z, method, pairing, X, camera_yaw=None) -> int:
     if reduced.check_options(dof, camera_z, camera_yaw, camera_z_why=None if X is not None else (
             "which the data do not determine (X is estimated from the recorded data)")) is None:
         return 6
-    if method not in (DEFAULT_METHOD, REDUCED_METHOD):
-        raise OptionError(f"method={method!r} does not apply with dof=4: the 6-DOF motion solvers cannot solve a "
-                          "4-axis robot's data (Lemma 2 fails); the study runs the 4-DOF closed form")
-    if pairing != "auto":
-        raise OptionError(f"pairing={pairing!r} does not apply with dof=4: the 4-DOF closed form solves the absolute "
-                          "poses (no motions are paired)")
+    reduced.check_motion_options(method, pairing)
     return 4
 
 

@@ -189,6 +189,7 @@ class SensitivityResult:
                                        "median_abs": float(np.median(np.abs(self.trans_axis_mm[:, k]))),
                                        "mean": float(self.trans_axis_mm[:, k].mean())} for k, a in enumerate(_AXES)},
             },
+            "station_index_base": 1,     # influence rows name their station from 1, as the summary does
             "influence": self.influence,
         }
         if self.data_influence is not None:
