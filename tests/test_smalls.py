@@ -260,3 +260,102 @@ def test_sensitivity_data_influence_numbers_from_1():
     assert sorted(r["station"] for r in res.influence) == list(range(1, 7))
     top = res.data_influence[0]["station"]
     assert f"leaving out station {top} moves X the most" in res.summary()
+
+
+# ------------------------------------------------------------------ 6. the noise a study assumes
+
+
+def test_studies_with_a_calibration_assume_its_estimated_noise_and_say_so(tmp_path, capsys, own):
+    from handeye.noise import Noise
+    from handeye.validation import model_of
+
+    st, r, s, res, rng = own
+    m = model_of(handeye.io.load_calibration(res))
+    est = Noise.from_components(m.kind, np.sqrt(m.theta))
+    sens = tmp_path / "sens.yaml"
+    code, out, err = run(capsys, "sensitivity", "--robot", r, "--setup", "eye-in-hand", "--calibration", res,
+                         "--trials", 60, "--no-influence", "--no-progress", "-o", sens)
+    assert code == 0, err
+    assert f"the calibration's estimated noise model, from {res}" in out, out
+    data = yaml.safe_load(sens.read_text())
+    assert data["noise_source"] == f"the calibration's estimated noise model, from {res}"
+    np.testing.assert_allclose(data["noise"]["robot_trans_mm"], 1e3 * est.robot_trans, rtol=1e-9)
+    np.testing.assert_allclose(data["noise"]["sensor_trans_mm"], 1e3 * est.sensor_trans, rtol=1e-9)
+    # it is not the default noise (0.1 mm robot, 0.3/0.3/1.5 mm sensor)
+    assert not np.allclose(data["noise"]["sensor_trans_mm"], [0.3, 0.3, 1.5], rtol=0.05)
+    # the plan's evaluation assumes the same noise, and says so in its output and its file
+    ev = tmp_path / "ev.json"
+    code, out, err = run(capsys, "plan", "evaluate", "--robot", r, "--setup", "eye-in-hand", "--calibration", res,
+                         "-o", ev)
+    assert code == 0, err
+    assert (f"noise assumed (1 sigma): robot {np.degrees(est.robot_rot[0]):.4g} deg / "
+            f"{1e3 * est.robot_trans[0]:.4g} mm") in out, out
+    assert f"the calibration's estimated noise model, from {res}" in out
+    pe = json.loads(ev.read_text())
+    assert pe["noise_source"].startswith("the calibration's estimated noise model")
+    np.testing.assert_allclose(pe["noise"]["sensor_rot_deg"], np.degrees(est.sensor_rot), rtol=1e-9)
+
+
+def test_studies_say_when_they_assume_the_default_or_the_given_noise(tmp_path, capsys, own):
+    st, r, s, res, rng = own
+    code, out, err = run(capsys, "sensitivity", "--robot", r, "--sensor", s, "--setup", "eye-in-hand",
+                         "--trials", 40, "--no-influence", "--no-progress")
+    assert code == 0, err
+    assert ("noise assumed (1 sigma): robot 0.02 deg / 0.1 mm, sensor 0.1 deg / 0.3,0.3,1.5 mm; the default noise"
+            in out), out
+    code, out, err = run(capsys, "sensitivity", "--robot", r, "--setup", "eye-in-hand", "--calibration", res,
+                         "--trials", 40, "--no-influence", "--no-progress", "--robot-trans", "0.25", "-o",
+                         tmp_path / "g.yaml")
+    assert code == 0, err
+    assert "robot 0.02 deg / 0.25 mm" in out and "given on the command line: --robot-trans 0.25" in out
+    assert yaml.safe_load((tmp_path / "g.yaml").read_text())["noise"]["robot_trans_mm"] == [0.25] * 3
+    # a calibration whose noise is not recorded (closed form only): the default, and why
+    nr = tmp_path / "closed.yaml"
+    assert run(capsys, "calibrate", "--robot", r, "--sensor", s, "--setup", "eye-in-hand", "--no-refine",
+               "-o", nr)[0] == 0
+    code, out, err = run(capsys, "plan", "evaluate", "--robot", r, "--setup", "eye-in-hand", "--calibration", nr)
+    assert code == 0, err
+    assert "the default noise" in out and f"{nr} gives no noise to assume" in out and "not refined" in out
+
+
+# ------------------------------------------------------------------ 7. sensitivity in chunks
+
+
+@pytest.mark.parametrize("chunk", [1, 7 * 10, 333 * 10, 16 * 10, None])
+def test_sensitivity_does_not_depend_on_the_chunk_size(chunk, monkeypatch):
+    from handeye.noise import Noise
+    from handeye.study import montecarlo
+
+    st = simulate.stations(seeded(70), 10)
+    noise = Noise.from_units(robot_rot_deg=0.02, robot_trans_mm=0.1, sensor_rot_deg=0.1, sensor_trans_mm=[0.3, 0.3, 1.5])
+    kw = dict(noise=noise, X=st.X, Z=st.Z, trials=701, seed=5, influence_trials=40, progress=False)
+    one = handeye.sensitivity(st.base_T_gripper, **kw, chunk_stations=10 ** 9)       # one chunk: one draw
+    if chunk is None:
+        monkeypatch.setattr(montecarlo, "CHUNK_STATIONS", 10 * 64)    # the default bound: 64 trials a chunk
+    got = handeye.sensitivity(st.base_T_gripper, **kw, chunk_stations=chunk)
+    for a in ("rot_deg", "trans_mm", "rot_axis_deg", "trans_axis_mm"):
+        assert np.array_equal(getattr(got, a), getattr(one, a)), a
+    assert got.influence == one.influence                # the influence's common random numbers too
+    assert got.to_dict()["rotation_deg"] == one.to_dict()["rotation_deg"]
+    # and the trials are those of the one draw of Noise.draw (the seed's stream, station by station)
+    z = noise.draw(np.random.default_rng(5), (701, 10))
+    from handeye.study import apply_noise, solve_batch, station_pairs
+    from handeye.study.batch import x_errors
+
+    Gn, Cn = apply_noise(st.base_T_gripper, st.cam_T_target, z[:3])
+    er, _ = x_errors(solve_batch(Gn, Cn, station_pairs(st.base_T_gripper, st.cam_T_target, "auto"),
+                                 setup="eye_in_hand", method="zhuang_roth"), st.X)
+    np.testing.assert_allclose(got.rot_axis_deg[:3], er, rtol=1e-9, atol=1e-12)
+
+
+def test_reduced_sensitivity_does_not_depend_on_the_chunk_size():
+    from handeye.noise import Noise
+
+    st = simulate.planar_stations(seeded(71), 8)
+    noise = Noise.from_units(robot_rot_deg=0.0, robot_trans_mm=0.2, sensor_rot_deg=0.05, sensor_trans_mm=0.3)
+    kw = dict(noise=noise, X=st.X, Z=st.Z, trials=300, seed=2, influence_trials=30, progress=False, dof=4)
+    one = handeye.sensitivity(st.base_T_gripper, **kw, chunk_stations=10 ** 9)
+    got = handeye.sensitivity(st.base_T_gripper, **kw, chunk_stations=8 * 13)
+    for a in ("rot_deg", "trans_mm", "rot_axis_deg", "trans_axis_mm"):
+        assert np.array_equal(getattr(got, a), getattr(one, a)), a
+    assert got.influence == one.influence

@@ -507,6 +507,30 @@ def model_of(calibration, *, noise=None) -> Model:
                           fixed=_fixed_of(cal, 13 if cal.scale is not None else 12))
 
 
+def noise_of(calibration) -> tuple:
+    """The pose noise a refined calibration estimated (or was given), as the per-axis sigmas a
+    study or a plan draws from (:class:`handeye.noise.Noise`), and where it came from.
+
+    The calibration's noise model is resolved as :func:`model_of` resolves it (the estimated
+    variance components; the given noise when the result records it; for an image calibration,
+    the pose-level noise estimated from its stations); given covariances give the sigmas of
+    their diagonals.  Raises :class:`HandEyeError` when the calibration has no usable noise model
+    (not refined, no stations, a given noise whose values the result does not record)."""
+    from .noise import Noise
+
+    m = model_of(calibration)
+    if m.kind is not None:
+        noise = Noise.from_components(m.kind, np.sqrt(np.maximum(np.asarray(m.theta, float), 0.0)))
+        return noise, m.source
+    n = m.noise
+    if getattr(n, "has_covariance", False) or not hasattr(n, "sigmas"):
+        Cg, Cs = _given_covariances(n, 1)
+        dg, ds = np.sqrt(np.maximum(np.diag(Cg[0]), 0.0)), np.sqrt(np.maximum(np.diag(Cs[0]), 0.0))
+        return (Noise(robot_rot=dg[:3], robot_trans=dg[3:], sensor_rot=ds[:3], sensor_trans=ds[3:]),
+                f"{m.source} (the sigmas of its covariances' diagonals)")
+    return n, m.source
+
+
 def _inv_spd(S: np.ndarray, what: str) -> np.ndarray:
     """Inverses of symmetric positive definite 6x6 blocks, with an error naming the station."""
     d = np.sqrt(np.clip(np.diagonal(S, axis1=-2, axis2=-1), 1e-300, None))

@@ -191,26 +191,79 @@ def _add_outputs(p) -> None:
                         f"{EXIT_IMPLAUSIBLE})")
 
 
+#: The noise a study assumes when neither the command line nor a --calibration gives one.
+DEFAULT_NOISE_ARGS = {"robot_rot": "0.02", "robot_trans": "0.1", "sensor_rot": "0.1", "sensor_trans": "0.3,0.3,1.5"}
+
+
 def _add_noise_args(p) -> None:
-    g = p.add_argument_group("noise model (one sigma, or three per-axis sigmas x,y,z)")
-    g.add_argument("--robot-rot", default="0.02", metavar="DEG", help="robot rotation sigma, deg, gripper frame (default 0.02)")
-    g.add_argument("--robot-trans", default="0.1", metavar="MM", help="robot translation sigma, mm, base axes (default 0.1)")
-    g.add_argument("--sensor-rot", default="0.1", metavar="DEG", help="sensor rotation sigma, deg, camera frame (default 0.1)")
-    g.add_argument("--sensor-trans", default="0.3,0.3,1.5", metavar="MM",
+    g = p.add_argument_group("noise model (one sigma, or three per-axis sigmas x,y,z; default: the noise a "
+                             "--calibration estimated, else the defaults below)")
+    g.add_argument("--robot-rot", default=None, metavar="DEG", help="robot rotation sigma, deg, gripper frame (default 0.02)")
+    g.add_argument("--robot-trans", default=None, metavar="MM", help="robot translation sigma, mm, base axes (default 0.1)")
+    g.add_argument("--sensor-rot", default=None, metavar="DEG", help="sensor rotation sigma, deg, camera frame (default 0.1)")
+    g.add_argument("--sensor-trans", default=None, metavar="MM",
                    help="sensor translation sigma, mm, camera frame (default 0.3,0.3,1.5: depth 5x lateral)")
 
 
 def _noise(args):
+    """The noise of the noise flags (the defaults for those not given)."""
     from ..noise import Noise
 
-    def sig(text, flag):
-        v = _floats(text, flag)
+    def sig(key, flag):
+        text = getattr(args, key, None)
+        v = _floats(DEFAULT_NOISE_ARGS[key] if text is None else text, flag)
         return v[0] if len(v) == 1 else v
 
-    return Noise.from_units(robot_rot_deg=sig(args.robot_rot, "--robot-rot"),
-                            robot_trans_mm=sig(args.robot_trans, "--robot-trans"),
-                            sensor_rot_deg=sig(args.sensor_rot, "--sensor-rot"),
-                            sensor_trans_mm=sig(args.sensor_trans, "--sensor-trans")).check_sampling("the noise model")
+    return Noise.from_units(robot_rot_deg=sig("robot_rot", "--robot-rot"),
+                            robot_trans_mm=sig("robot_trans", "--robot-trans"),
+                            sensor_rot_deg=sig("sensor_rot", "--sensor-rot"),
+                            sensor_trans_mm=sig("sensor_trans", "--sensor-trans")).check_sampling("the noise model")
+
+
+def _assumed_noise(args) -> tuple:
+    """The noise a study or plan assumes, and where it came from: the noise flags when any is
+    given; else the noise a ``--calibration`` result estimated (:func:`handeye.validation.noise_of`);
+    else the defaults."""
+    given = [f"--{k.replace('_', '-')} {getattr(args, k)}" for k in DEFAULT_NOISE_ARGS
+             if getattr(args, k, None) is not None]
+    if given:
+        rest = "" if len(given) == len(DEFAULT_NOISE_ARGS) else " (the defaults for the others)"
+        return _noise(args), f"given on the command line: {', '.join(given)}{rest}"
+    default = "the default noise (" + ", ".join(f"--{k.replace('_', '-')} {v}" for k, v in DEFAULT_NOISE_ARGS.items())
+    path = getattr(args, "calibration", None)
+    if not path:
+        return _noise(args), default + ")"
+    from pathlib import Path
+
+    from ..io import load_calibration, read_result
+    from ..io.easy_handeye import is_easy_handeye
+    from ..io.poses import load_structured
+    from ..validation import noise_of
+
+    p = Path(path)
+    if p.is_file() and p.suffix.lower() in (".yaml", ".yml") and is_easy_handeye(load_structured(p)):
+        return _noise(args), default + f"): {path} is an easy_handeye calibration, which records no noise"
+    read_result(path)                              # a bad file is named here, as --calibration
+    try:
+        noise, how = noise_of(load_calibration(path))
+        noise.check_sampling("the calibration's noise")
+    except HandEyeError as e:
+        return _noise(args), default + f"): {path} gives no noise to assume ({e})"
+    return noise, f"{how}, from {path}"
+
+
+def _noise_line(noise, source: str) -> str:
+    """One line naming the assumed noise, per axis in degrees and millimetres, and its source."""
+    import numpy as np
+
+    d = noise.to_dict()
+
+    def axes(key):
+        v = np.asarray(d.get(key, [0.0, 0.0, 0.0]), float)
+        return f"{v[0]:.4g}" if np.allclose(v, v[0]) else ",".join(f"{x:.4g}" for x in v)
+
+    return (f"noise assumed (1 sigma): robot {axes('robot_rot_deg')} deg / {axes('robot_trans_mm')} mm, sensor "
+            f"{axes('sensor_rot_deg')} deg / {axes('sensor_trans_mm')} mm; {source}")
 
 
 def _add_reduced_study_args(p, dof: bool = True, yaw: bool = False) -> None:

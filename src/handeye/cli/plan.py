@@ -11,9 +11,10 @@ from ._options import (
     _add_geometry_args,
     _add_noise_args,
     _add_reduced_study_args,
+    _assumed_noise,
     _floats,
     _method_names,
-    _noise,
+    _noise_line,
     _pose_arg,
     _reduced_study,
     _seed,
@@ -93,14 +94,16 @@ def _add_plan(p) -> None:
 def _run_plan_evaluate(args) -> int:
     from ..plan import evaluate_plan
 
-    noise = _noise(args)
+    noise, noise_source = _assumed_noise(args)
     dof = _reduced_study(args).get("dof", 6)
     robot, _, X, Z = _geometry(args)
     ev = evaluate_plan(robot, X=X, Z=Z, noise=noise, setup=args.setup.replace("-", "_"),
                        method=args.method, pairing=args.pairing, dof=dof)
     if args.output:
-        _write_data(args.output, ev.to_dict(), protect=(args.robot, args.sensor, args.calibration))
+        _write_data(args.output, {**ev.to_dict(), "noise": noise.to_dict(), "noise_source": noise_source},
+                    protect=(args.robot, args.sensor, args.calibration))
     print(ev.summary())
+    print(_noise_line(noise, noise_source))
     return 0
 
 
@@ -113,7 +116,7 @@ def _run_plan_choose(args, recorded=None) -> int:
         if path:
             outputs.check(path)         # a bad output path fails before the search, not after
 
-    noise = _noise(args)
+    noise, noise_source = _assumed_noise(args)
     setup = args.setup.replace("-", "_")
     if recorded is None:
         X = Z = None
@@ -135,9 +138,11 @@ def _run_plan_choose(args, recorded=None) -> int:
                             criterion=args.criterion, method=args.method, pairing=args.pairing, dof=args.dof)
     outputs.add(args.output, robot_poses_csv(ch.base_T_gripper))
     if args.report:
-        _write_data(args.report, ch.to_dict(), outputs=outputs)
+        _write_data(args.report, {**ch.to_dict(), "noise": noise.to_dict(), "noise_source": noise_source},
+                    outputs=outputs)
     outputs.commit()                 # the poses and the plan report together, or nothing
     print(ch.summary())
+    print(_noise_line(noise, noise_source))
     print(f"chosen poses written to {args.output}")
     return 0
 

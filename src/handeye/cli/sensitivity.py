@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ..errors import HandEyeError
 from ._inputs import _geometry
-from ._options import _add_geometry_args, _add_reduced_study_args, _floats, _noise, _reduced_study, _seed
+from ._options import _add_geometry_args, _add_reduced_study_args, _assumed_noise, _floats, _noise_line, _reduced_study, _seed
 from ._outputs import _write_data
 
 
@@ -37,7 +37,7 @@ def _run_sensitivity(args) -> int:
 
     from ..io.atomic import Outputs
 
-    noise = _noise(args)
+    noise, noise_source = _assumed_noise(args)
     reduced = _reduced_study(args)
     outputs = Outputs(protect=(args.robot, args.sensor, args.calibration))
     if args.output:
@@ -57,7 +57,8 @@ def _run_sensitivity(args) -> int:
                       pairing=args.pairing, trials=args.trials, seed=args.seed,
                       influence=not args.no_influence, progress=progress, **reduced)
     data = res.to_dict()
-    texts = [res.summary()]
+    data["noise_source"] = noise_source
+    texts = [res.summary(), _noise_line(noise, noise_source)]
     for kind, vals in sweeps:
         sw = sweep(kind, vals, noise=noise, base_T_gripper=robot if kind in ("noise", "stations") else None,
                    X=X, Z=Z, setup=setup, method=args.method, trials=args.trials, seed=args.seed,

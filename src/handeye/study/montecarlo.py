@@ -40,6 +40,7 @@ def sensitivity(
     dof: int = 6,
     camera_z: float | None = None,
     camera_yaw: float | None = None,
+    chunk_stations: int | None = None,
 ) -> SensitivityResult:
     """Monte Carlo noise sensitivity of X for a station set (Shiu & Ahmad's reply, 1991).
 
@@ -59,7 +60,9 @@ def sensitivity(
     setup, method, pairing
         As in :func:`handeye.calibrate`; ``method`` may be any registered solver.
     trials : int
-        Number of Monte Carlo trials T; all T are drawn at once and solved in chunks.
+        Number of Monte Carlo trials T, drawn, perturbed and solved in chunks of about
+        ``chunk_stations`` trial-stations (default :data:`CHUNK_STATIONS`), so that memory does
+        not grow with T; the result does not depend on the chunk size.
     seed : int or None
         Seed of ``numpy.random.default_rng``; the same seed gives the same result.
     influence : bool
@@ -84,6 +87,9 @@ def sensitivity(
     camera_yaw : float, optional
         With ``dof=4``: X's rotation about the axis given too, as the yaw (radians) of X's
         rotation (``calibrate(camera_yaw=...)``, for stations where the tool turns in place).
+    chunk_stations : int, optional
+        Trial-stations per chunk (default :data:`CHUNK_STATIONS`; rounded to a multiple of
+        :data:`CHUNK_TRIAL_MULTIPLE` trials): a memory bound, not a result parameter.
 
     Returns
     -------
@@ -103,20 +109,21 @@ def sensitivity(
         return _sensitivity_reduced(base_T_gripper, cam_T_target, noise=noise, X=X, Z=Z, setup=setup, trials=trials,
                                     seed=seed, influence=influence, influence_trials=influence_trials,
                                     predict_first_order=predict_first_order, progress=progress, camera_z=camera_z,
-                                    camera_yaw=camera_yaw)
+                                    camera_yaw=camera_yaw, chunk_stations=chunk_stations)
     setup, G, C, X, Z, recorded = _prepare(base_T_gripper, cam_T_target, X, Z, setup, method, pairing)
     pairs = station_pairs(G, C, pairing)
     diag = _check_geometry(G, C, pairs, setup)
-    rng = np.random.default_rng(seed)
-    z = noise.draw(rng, (trials, len(G)))                  # (T, N, 12), one batch
-    Gn, Cn = apply_noise(G, C, z)
-    Xs = solve_batch(Gn, Cn, pairs, setup=setup, method=method, progress=progress)
-    er, et = x_errors(Xs, X)
+    Ti = min(trials, int(influence_trials)) if influence and len(G) >= 4 else 0
+
+    def solve(Gn, Cn):
+        return x_errors(solve_batch(Gn, Cn, pairs, setup=setup, method=method, progress=False), X)
+
+    (er, et), z0 = _chunked_trials(G, C, noise, seed, trials, Ti, solve, progress, len(pairs),
+                                   "handeye sensitivity", chunk_stations)
     rot, trans = np.linalg.norm(er, axis=-1), np.linalg.norm(et, axis=-1)
     infl = []
-    if influence and len(G) >= 4:
-        Ti = min(trials, int(influence_trials))
-        infl = _influence(G, C, X, pairing, setup, method, z[:Ti], np.median(rot[:Ti]), np.median(trans[:Ti]))
+    if Ti:
+        infl = _influence(G, C, X, pairing, setup, method, z0, np.median(rot[:Ti]), np.median(trans[:Ti]))
     data_infl = None
     if recorded is not None:
         data_infl = _data_influence(G, recorded, setup, method, pairing,
@@ -128,6 +135,51 @@ def sensitivity(
         n_motions=len(pairs), trials=trials, seed=seed, rot_deg=rot, trans_mm=trans,
         rot_axis_deg=er, trans_axis_mm=et, diagnostics=diag, influence=infl,
         data_influence=data_infl, prediction=pred)
+
+
+#: Trial-stations (trials x stations) drawn, perturbed and solved at once: the noise ``(t, N, 12)``,
+#: the perturbed poses ``(t, N, 4, 4)`` and their motions exist for one chunk at a time, so the
+#: study's memory is bounded whatever the number of trials (about 150 MB at this size).
+CHUNK_STATIONS = 250_000
+#: Chunks hold a multiple of this many trials: numpy's vectorized loops (SIMD lanes of up to 8
+#: doubles) then treat every trial as in one batch, so the numbers are bitwise those of one batch
+#: (odd chunk sizes measured differing by 1e-13 deg).
+CHUNK_TRIAL_MULTIPLE = 16
+
+
+def _chunked_trials(G, C, noise, seed, trials, keep, solve, progress, work, desc, chunk_stations=None):
+    """Draw, perturb and solve ``trials`` trials chunk by chunk: the outputs of ``solve(Gn, Cn)``
+    (a tuple of arrays with the trials on the leading axis), concatenated, and the noise of the
+    first ``keep`` trials (the influence's common random numbers).
+
+    The noise is drawn station by station (``Noise.draw``'s ``"station"`` layout): drawing it in
+    chunks gives the very numbers of one draw, and each trial is solved on its own in chunks of a
+    multiple of :data:`CHUNK_TRIAL_MULTIPLE` trials, so the result does not depend on the chunk
+    size (``tests/test_smalls.py``)."""
+    from .batch import _progress
+
+    N = len(G)
+    chunk = int(chunk_stations or CHUNK_STATIONS) // max(N, 1)
+    chunk = max(CHUNK_TRIAL_MULTIPLE, chunk - chunk % CHUNK_TRIAL_MULTIPLE)
+    rng = np.random.default_rng(seed)
+    out, z0 = None, np.empty((min(keep, trials), N, 12))
+    bar = _progress(trials, progress, trials * work, desc)
+    try:
+        for s in range(0, trials, chunk):
+            z = noise.draw(rng, (min(chunk, trials - s), N))          # (t, N, 12)
+            if s < keep:
+                z0[s:s + len(z)] = z[:keep - s]
+            part = solve(*apply_noise(G, C, z))
+            if out is None:
+                out = tuple(np.empty((trials,) + np.shape(a)[1:], np.result_type(a)) for a in part)
+            for o, a in zip(out, part):
+                o[s:s + len(z)] = a
+            if bar is not None:
+                bar.update(len(z))
+    finally:
+        if bar is not None:
+            bar.close()
+    return out, z0
 
 
 def _study_dof(dof, camera_z, method, pairing, X, camera_yaw=None) -> int:
@@ -143,7 +195,7 @@ def _study_dof(dof, camera_z, method, pairing, X, camera_yaw=None) -> int:
 
 def _sensitivity_reduced(base_T_gripper, cam_T_target, *, noise, X, Z, setup, trials, seed, influence,
                          influence_trials, predict_first_order, progress, camera_z,
-                         camera_yaw=None) -> SensitivityResult:
+                         camera_yaw=None, chunk_stations=None) -> SensitivityResult:
     """:func:`sensitivity` with ``dof=4``: the 4-DOF closed form on every trial."""
     from .. import reduced
 
@@ -154,10 +206,14 @@ def _sensitivity_reduced(base_T_gripper, cam_T_target, *, noise, X, Z, setup, tr
     axis = reduced_geometry(G, setup)
     kX = np.asarray(axis["k_X"], float)
     z_given = float(X[2, 3]) if camera_z is None else float(camera_z)
-    rng = np.random.default_rng(seed)
-    z = noise.draw(rng, (trials, len(G)))                  # (T, N, 12), one batch
-    Gn, Cn = apply_noise(G, C, z)
-    Xs, phi = solve_reduced_batch(Gn, Cn, setup=setup, camera_z=z_given, progress=progress, camera_yaw=yaw)
+    Ti = min(trials, int(influence_trials)) if influence and len(G) >= 4 else 0
+
+    def solve(Gn, Cn):
+        Xs, phi = solve_reduced_batch(Gn, Cn, setup=setup, camera_z=z_given, progress=False, camera_yaw=yaw)
+        return (*x_errors(Xs, X), phi)
+
+    (er, et, phi), z0 = _chunked_trials(G, C, noise, seed, trials, Ti, solve, progress, len(G),
+                                        "handeye sensitivity (4-DOF)", chunk_stations)
     if not np.median(phi) <= reduced.MAX_PHI_STD_DEG:
         raise reduced._rotation_undetermined(float(np.median(phi)))
     if not np.all(np.isfinite(phi)):
@@ -165,12 +221,10 @@ def _sensitivity_reduced(base_T_gripper, cam_T_target, *, noise, X, Z, setup, tr
         raise DegenerateMotionError(f"the 4-DOF closed form failed on {len(bad)} of {trials} trials (first: trial "
                                     f"{int(bad[0])}): the noise leaves the rotation about the axis undetermined; "
                                     "move the tool further around the axis or study less noise", "parallel_axes")
-    er, et = x_errors(Xs, X)
     rot, trans = np.linalg.norm(er, axis=-1), np.linalg.norm(perpendicular(et, kX), axis=-1)
     infl = []
-    if influence and len(G) >= 4:
-        Ti = min(trials, int(influence_trials))
-        infl = _influence_reduced(G, C, X, setup, z_given, z[:Ti], np.median(rot[:Ti]), np.median(trans[:Ti]), kX, yaw)
+    if Ti:
+        infl = _influence_reduced(G, C, X, setup, z_given, z0, np.median(rot[:Ti]), np.median(trans[:Ti]), kX, yaw)
     data_infl = None
     if recorded is not None:
         X_rec, phi_rec = solve_reduced_batch(G, recorded, setup=setup, camera_z=z_given, progress=False,
