@@ -359,3 +359,76 @@ def test_reduced_sensitivity_does_not_depend_on_the_chunk_size():
     for a in ("rot_deg", "trans_mm", "rot_axis_deg", "trans_axis_mm"):
         assert np.array_equal(getattr(got, a), getattr(one, a)), a
     assert got.influence == one.influence
+
+
+# ------------------------------------------------------------------ 3. "robot pose is off" on rendered images
+
+
+def _rendered_example():
+    """The rendered ChArUco data set of examples/images_example.py (12 images, exact robot poses)."""
+    pytest.importorskip("cv2")
+    from handeye import se3
+    from handeye.vision.render import default_camera, render_dataset
+    from handeye.vision.targets import parse_target
+
+    X = se3.make(se3.rot([0.2, -0.3, 1.0], np.radians(35.0)), [0.03, -0.05, 0.11])
+    return render_dataset(np.random.default_rng(2026), 12, parse_target("charuco:7x5:0.035:0.026"),
+                          default_camera(), X=X, noise=4.0, blur_px=0.8)
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    return _rendered_example()
+
+
+def _off_warnings(res):
+    return [w for w in res.warnings if "its robot pose is off by" in w]
+
+
+def test_exact_robot_poses_on_rendered_images_draw_no_off_pose_warning(rendered):
+    from handeye.vision.pipeline import calibrate_images
+
+    ds = rendered
+    res = _quiet(calibrate_images, ds.base_T_gripper, ds.images, ds.target, ds.intrinsics, setup="eye_in_hand")
+    assert _off_warnings(res) == [], res.warnings
+    # the pixel model alone calls a station off here (the images' own pose errors are beyond white
+    # pixel noise); the scatter of the other stations' corrections says it is not
+    tests = res.reprojection.station_tests
+    assert tests and all(t["fits"] for t in tests)
+    assert any(t["p_model"] < 1e-3 <= t["p_scatter"] for t in tests), tests
+
+
+@pytest.mark.parametrize("station, deg, mm", [(4, 0.5, 2.0), (0, 0.0, 2.0)])
+def test_a_jolted_robot_pose_is_still_named(rendered, station, deg, mm):
+    from handeye import se3
+    from handeye.vision.pipeline import calibrate_images
+
+    ds = rendered
+    G = ds.base_T_gripper.copy()
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    G[station] = G[station] @ se3.make(se3.rot(axis, np.radians(deg)), mm * 1e-3 * np.array([0.6, 0.0, -0.8]))
+    res = _quiet(calibrate_images, G, ds.images, ds.target, ds.intrinsics, setup="eye_in_hand")
+    off = _off_warnings(res)
+    assert len(off) == 1 and off[0].startswith(f"station {station + 1} "), res.warnings
+
+
+def test_the_scatter_test_holds_its_level_for_any_correlation_and_finds_a_jolt():
+    from handeye.vision.refine_reprojection import _scatter_test
+
+    rng = seeded(2403)
+    # corrections with a strongly correlated covariance of mixed units (rad and m): the shape the
+    # pixel model gets wrong; under it the test rejects no more often than its level
+    A = rng.normal(size=(6, 6)) * np.r_[[3e-4] * 3, [2e-4] * 3]
+    L = np.linalg.cholesky(A @ A.T + np.diag(np.r_[[1e-10] * 3, [1e-10] * 3]))
+    draws, m, level = 2000, 11, 0.05
+    rejected = 0
+    for _ in range(draws):
+        d = rng.standard_normal((m + 1, 6)) @ L.T
+        rejected += _scatter_test(d[0], d[1:], 1)[1] < level
+    # binomial tail at 1e-4 above the level
+    assert rejected / draws <= level + 3.7 * np.sqrt(level * (1 - level) / draws), rejected / draws
+    # a correction 12 standard deviations out along one coordinate is found after testing 12 stations
+    d = rng.standard_normal((m + 1, 6)) @ L.T
+    d[0] = 12.0 * np.sqrt(np.diag(L @ L.T)) * np.eye(6)[3]
+    assert _scatter_test(d[0], d[1:], 12)[1] < 1e-3
+    assert _scatter_test(d[0], d[1:2], 12) is None          # too few others to show a scatter

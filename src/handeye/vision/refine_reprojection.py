@@ -55,7 +55,11 @@ A small p-value says the robot side does not fit at the pixel level, i.e. robot 
 present (and is what the corrections estimate).  Each station's robot correction is further
 tested against the robot error of the other stations, and each image's own PnP residual against
 that of the other images (F tests, Bonferroni-corrected for testing N stations), which names a
-single bad robot pose or a single bad image.
+single bad robot pose or a single bad image.  A robot pose is named only when its correction is
+also beyond the scatter of the other stations' own corrections, coordinate by coordinate
+(:func:`_scatter_test`): rendered and real images carry pose errors beyond white pixel noise,
+with their own shape, which the pixel model does not predict (on the rendered example exact robot
+poses drew two false "robot pose is off" warnings).
 """
 
 from __future__ import annotations
@@ -729,6 +733,25 @@ def _own_correction(Gj, det, X, Z, intr: Intrinsics, setup: str, d0, iterations:
     return d[0], Jd, Jxz.reshape(-1, 12), r
 
 
+def _scatter_test(dj: np.ndarray, others: np.ndarray, n_tested: int) -> tuple[float, float] | None:
+    """Station ``j``'s correction ``dj`` (6,) against the scatter of the other stations'
+    corrections ``others`` (m, 6), all to the same fit, coordinate by coordinate (rotation in the
+    gripper frame, translation in the base frame): ``F_i = dj_i^2 / mean_k(others_ki^2) ~ F(1, m)``
+    (the model's corrections have mean zero), the largest of the six, Bonferroni over the six
+    coordinates and ``n_tested`` stations, which holds whatever their correlation.  ``(F, p)``, or
+    None with fewer than 3 other stations or a coordinate the others never correct."""
+    from scipy.stats import f as fdist
+
+    m = len(others)
+    if m < 3:
+        return None
+    var = np.mean(np.asarray(others, float) ** 2, axis=0)
+    if not np.all(var > 0):
+        return None
+    F = float(np.max(np.asarray(dj, float) ** 2 / var))
+    return F, min(1.0, 6 * n_tested * float(fdist.sf(F, 1, m)))
+
+
 def _leave_out_test(G, detections, keep, j, intr, X, Z, setup, pixel_sigma, n_tested):
     """Station ``j``'s robot pose against a fit of the stations ``keep``: the correction its own
     image needs, normalized by the other stations' robot error, its pixel noise and the
@@ -759,9 +782,18 @@ def _leave_out_test(G, detections, keep, j, intr, X, Z, setup, pixel_sigma, n_te
     denom = sum(sh**2 / max(rd, 1e-9) for sh, rd in zip(shares, reds))
     nu = float(min(1.0 / denom, 1e6)) if denom > 0 else 1e6
     p = min(1.0, n_tested * float(fdist.sf(T / 6.0, 6, nu)))
+    # the noise the data show: the other stations' own corrections to the same fit (without j)
+    others = np.array([_own_correction(G[k], detections[k], sub.X, sub.Z, intr, setup, np.zeros(6))[0]
+                       for k in keep])
+    scatter = _scatter_test(dj, others, n_tested)
+    # flagged only when beyond both (an intersection-union test: its level is at most ALPHA)
+    p_scatter = scatter[1] if scatter is not None else 0.0
     return {"station": j + 1, "test": "leave-one-out: the correction its image needs, against the other stations' "
-                                      "robot error (F(6, nu), Bonferroni)",
-            "statistic": T / 6.0, "dof": [6, float(nu)], "p_bonferroni": p, "fits": bool(p >= ALPHA),
+                                      "robot error (F(6, nu), Bonferroni), and against the scatter of their own "
+                                      "corrections (the largest of six F(1, m), Bonferroni); off only if beyond both",
+            "statistic": T / 6.0, "dof": [6, float(nu)], "p_bonferroni": max(p, p_scatter),
+            "p_model": p, "scatter_F": None if scatter is None else scatter[0],
+            "p_scatter": None if scatter is None else p_scatter, "fits": bool(max(p, p_scatter) >= ALPHA),
             "correction_deg": float(np.degrees(np.linalg.norm(dj[:3]))),
             "correction_mm": float(1e3 * np.linalg.norm(dj[3:]))}
 
