@@ -733,13 +733,17 @@ def _own_correction(Gj, det, X, Z, intr: Intrinsics, setup: str, d0, iterations:
     return d[0], Jd, Jxz.reshape(-1, 12), r
 
 
-def _scatter_test(dj: np.ndarray, others: np.ndarray, n_tested: int) -> tuple[float, float] | None:
+def _scatter_test(dj: np.ndarray, others: np.ndarray, n_tested: int,
+                  leverage: float = 0.0) -> tuple[float, float] | None:
     """Station ``j``'s correction ``dj`` (6,) against the scatter of the other stations'
     corrections ``others`` (m, 6), all to the same fit, coordinate by coordinate (rotation in the
     gripper frame, translation in the base frame): ``F_i = dj_i^2 / mean_k(others_ki^2) ~ F(1, m)``
     (the model's corrections have mean zero), the largest of the six, Bonferroni over the six
-    coordinates and ``n_tested`` stations, which holds whatever their correlation.  ``(F, p)``, or
-    None with fewer than 3 other stations or a coordinate the others never correct."""
+    coordinates and ``n_tested`` stations, which holds whatever their correlation.  ``leverage``
+    ``h``: the others were in the fit and ``dj`` was not, so their squares are ``1 - h`` and its
+    ``1 + h`` of the variance (first order, ``h`` = fitted parameters / residual coordinates);
+    ``F`` is corrected by ``(1 - h) / (1 + h)``.  ``(F, p)``, or None with fewer than 3 other
+    stations or a coordinate the others never correct."""
     from scipy.stats import f as fdist
 
     m = len(others)
@@ -748,7 +752,7 @@ def _scatter_test(dj: np.ndarray, others: np.ndarray, n_tested: int) -> tuple[fl
     var = np.mean(np.asarray(others, float) ** 2, axis=0)
     if not np.all(var > 0):
         return None
-    F = float(np.max(np.asarray(dj, float) ** 2 / var))
+    F = float(np.max(np.asarray(dj, float) ** 2 / var)) * (1.0 - leverage) / (1.0 + leverage)
     return F, min(1.0, 6 * n_tested * float(fdist.sf(F, 1, m)))
 
 
@@ -785,7 +789,7 @@ def _leave_out_test(G, detections, keep, j, intr, X, Z, setup, pixel_sigma, n_te
     # the noise the data show: the other stations' own corrections to the same fit (without j)
     others = np.array([_own_correction(G[k], detections[k], sub.X, sub.Z, intr, setup, np.zeros(6))[0]
                        for k in keep])
-    scatter = _scatter_test(dj, others, n_tested)
+    scatter = _scatter_test(dj, others, n_tested, leverage=min(0.5, 12.0 / (6.0 * max(len(keep), 1))))
     # flagged only when beyond both (an intersection-union test: its level is at most ALPHA)
     p_scatter = scatter[1] if scatter is not None else 0.0
     return {"station": j + 1, "test": "leave-one-out: the correction its image needs, against the other stations' "
