@@ -6,15 +6,14 @@ import argparse
 
 from ..errors import UsageError
 from ._inputs import _geometry, _read_calibration
+from ._noise import _assumed_noise, _noise_line
 from ._options import (
     SETUPS,
     _add_geometry_args,
     _add_noise_args,
     _add_reduced_study_args,
-    _assumed_noise,
     _floats,
     _method_names,
-    _noise_line,
     _pose_arg,
     _reduced_study,
     _seed,

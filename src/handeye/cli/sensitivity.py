@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from ..errors import HandEyeError
 from ._inputs import _geometry
-from ._options import (_add_geometry_args, _add_reduced_study_args, _assumed_noise, _floats, _noise_line,
-                       _reduced_study, _seed)
+from ._noise import _assumed_noise, _noise_line
+from ._options import _add_geometry_args, _add_reduced_study_args, _floats, _reduced_study, _seed
 from ._outputs import _write_data
 
 
