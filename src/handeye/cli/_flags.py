@@ -37,6 +37,8 @@ PARAMETER_FLAGS = {
     "offset": "--offset",
     "camera_z": "--camera-z",
     "refine": "--no-refine",             # refine=False
+    "method": "--method",
+    "pairing": "--pairing",
 }
 #: Options whose parameter is False in the library's words (``refine=False`` is ``--no-refine``).
 NEGATED = {"refine"}

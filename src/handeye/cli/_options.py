@@ -118,6 +118,19 @@ def _add_estimation(p) -> None:
                         "X's rotation in X's parent frame (R = Rz(yaw) Ry(pitch) Rx(roll), ROS rpy), degrees, from CAD")
 
 
+def _refuse_motion_options(args) -> None:
+    """With --dof 4: a six-axis --method / --pairing, which the 4-DOF closed form cannot honour, is
+    refused rather than ignored (:func:`handeye.reduced.check_motion_options`)."""
+    from .. import reduced
+    from ..errors import OptionError
+
+    try:
+        reduced.check_motion_options(getattr(args, "method", None) or reduced.METHOD,
+                                     getattr(args, "pairing", None) or "auto")
+    except OptionError as e:
+        raise UsageError(str(e).replace("dof=4", "--dof 4")) from None
+
+
 def _estimation(args) -> dict:
     """calibrate() keywords from the estimation options (degrees and mm converted to rad and m)."""
     noise = args.noise
@@ -144,6 +157,8 @@ def _estimation(args) -> dict:
         raise UsageError("--dof 4 needs --camera-z METRES: the z coordinate of X's translation in X's parent frame, "
                          "which no data of a robot turning about one axis determine (docs/reduced.md)")
     reduced = {"dof": 4, "camera_z": args.camera_z} if args.dof == 4 else {}
+    if args.dof == 4:
+        _refuse_motion_options(args)
     if args.dof == 4 and getattr(args, "camera_yaw", None) is not None:
         import math
 
@@ -182,26 +197,33 @@ def _add_quiet(p, what: str = "print nothing but errors") -> None:
     p.add_argument("--quiet", "-q", action="store_true", help=what)
 
 
+#: The noise a study assumes when neither the command line nor a --calibration gives one.
+DEFAULT_NOISE_ARGS = {"robot_rot": "0.02", "robot_trans": "0.1", "sensor_rot": "0.1", "sensor_trans": "0.3,0.3,1.5"}
+
+
 def _add_noise_args(p) -> None:
-    g = p.add_argument_group("noise model (one sigma, or three per-axis sigmas x,y,z)")
-    g.add_argument("--robot-rot", default="0.02", metavar="DEG", help="robot rotation sigma, deg, gripper frame (default 0.02)")
-    g.add_argument("--robot-trans", default="0.1", metavar="MM", help="robot translation sigma, mm, base axes (default 0.1)")
-    g.add_argument("--sensor-rot", default="0.1", metavar="DEG", help="sensor rotation sigma, deg, camera frame (default 0.1)")
-    g.add_argument("--sensor-trans", default="0.3,0.3,1.5", metavar="MM",
+    g = p.add_argument_group("noise model (one sigma, or three per-axis sigmas x,y,z; default: the noise a "
+                             "--calibration estimated, else the defaults below)")
+    g.add_argument("--robot-rot", default=None, metavar="DEG", help="robot rotation sigma, deg, gripper frame (default 0.02)")
+    g.add_argument("--robot-trans", default=None, metavar="MM", help="robot translation sigma, mm, base axes (default 0.1)")
+    g.add_argument("--sensor-rot", default=None, metavar="DEG", help="sensor rotation sigma, deg, camera frame (default 0.1)")
+    g.add_argument("--sensor-trans", default=None, metavar="MM",
                    help="sensor translation sigma, mm, camera frame (default 0.3,0.3,1.5: depth 5x lateral)")
 
 
 def _noise(args):
+    """The noise of the noise flags (the defaults for those not given)."""
     from ..noise import Noise
 
-    def sig(text, flag):
-        v = _floats(text, flag)
+    def sig(key, flag):
+        text = getattr(args, key, None)
+        v = _floats(DEFAULT_NOISE_ARGS[key] if text is None else text, flag)
         return v[0] if len(v) == 1 else v
 
-    return Noise.from_units(robot_rot_deg=sig(args.robot_rot, "--robot-rot"),
-                            robot_trans_mm=sig(args.robot_trans, "--robot-trans"),
-                            sensor_rot_deg=sig(args.sensor_rot, "--sensor-rot"),
-                            sensor_trans_mm=sig(args.sensor_trans, "--sensor-trans")).check_sampling("the noise model")
+    return Noise.from_units(robot_rot_deg=sig("robot_rot", "--robot-rot"),
+                            robot_trans_mm=sig("robot_trans", "--robot-trans"),
+                            sensor_rot_deg=sig("sensor_rot", "--sensor-rot"),
+                            sensor_trans_mm=sig("sensor_trans", "--sensor-trans")).check_sampling("the noise model")
 
 
 def _add_reduced_study_args(p, dof: bool = True, yaw: bool = False) -> None:
@@ -227,10 +249,7 @@ def _reduced_study(args) -> dict:
         raise UsageError("--camera-yaw goes with --dof 4 (a 6-axis robot's data determine X completely)")
     if args.dof != 4:
         return {}
-    for flag, value, default in (("--method", args.method, "zhuang_roth"), ("--pairing", args.pairing, "auto")):
-        if value != default:
-            raise UsageError(f"{flag} {value} does not apply with --dof 4: the 4-DOF closed form solves the absolute "
-                             "poses (the 6-DOF motion solvers cannot solve a 4-axis robot's data)")
+    _refuse_motion_options(args)
     out = {"dof": 4, "camera_z": args.camera_z}
     if getattr(args, "camera_yaw", None) is not None:
         import math

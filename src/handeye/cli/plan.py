@@ -6,6 +6,7 @@ import argparse
 
 from ..errors import UsageError
 from ._inputs import _geometry, _read_calibration
+from ._noise import _assumed_noise, _noise_line
 from ._options import (
     SETUPS,
     _add_geometry_args,
@@ -14,7 +15,6 @@ from ._options import (
     _add_reduced_study_args,
     _floats,
     _method_names,
-    _noise,
     _pose_arg,
     _reduced_study,
     _seed,
@@ -99,15 +99,17 @@ def _add_plan(p) -> None:
 def _run_plan_evaluate(args) -> int:
     from ..plan import evaluate_plan
 
-    noise = _noise(args)
+    noise, noise_source = _assumed_noise(args)
     dof = _reduced_study(args).get("dof", 6)
     robot, _, X, Z = _geometry(args)
     ev = evaluate_plan(robot, X=X, Z=Z, noise=noise, setup=args.setup.replace("-", "_"),
                        method=args.method, pairing=args.pairing, dof=dof)
     if args.output:
-        _write_data(args.output, ev.to_dict(), protect=(args.robot, args.sensor, args.calibration))
+        _write_data(args.output, {**ev.to_dict(), "noise": noise.to_dict(), "noise_source": noise_source},
+                    protect=(args.robot, args.sensor, args.calibration))
     if not args.quiet:
         print(ev.summary())
+        print(_noise_line(noise, noise_source))
     return 0
 
 
@@ -120,7 +122,7 @@ def _run_plan_choose(args, recorded=None) -> int:
         if path and path != "-":
             outputs.check(path)         # a bad output path fails before the search, not after
 
-    noise = _noise(args)
+    noise, noise_source = _assumed_noise(args)
     setup = args.setup.replace("-", "_")
     if recorded is None:
         X = Z = None
@@ -145,10 +147,12 @@ def _run_plan_choose(args, recorded=None) -> int:
     else:
         outputs.add(args.output, robot_poses_csv(ch.base_T_gripper))
     if args.report:
-        _write_data(args.report, ch.to_dict(), outputs=outputs)
+        _write_data(args.report, {**ch.to_dict(), "noise": noise.to_dict(), "noise_source": noise_source},
+                    outputs=outputs)
     outputs.commit()                 # the poses and the plan report together, or nothing
     if not args.quiet:
         print(ch.summary())
+        print(_noise_line(noise, noise_source))
         if args.output != "-":
             print(f"chosen poses written to {args.output}")
     return 0

@@ -153,7 +153,8 @@ def _run_validate(args) -> int:
 
     _write(args, data, [args.result, *input_paths(inputs)])
     if args.quiet:
-        print(f"validation: {v.verdict}")
+        own = " (not an independent check: the calibration's own stations)" if v.own_stations else ""
+        print(f"validation: {v.verdict}{own}")
     else:
         print(v.summary())
     return 0 if v.consistent else 1
