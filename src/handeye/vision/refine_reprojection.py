@@ -739,7 +739,6 @@ def _scatter_test(dj: np.ndarray, others: np.ndarray, n_tested: int,
     ``1 + h`` of the variance (first order, ``h`` = fitted parameters / residual coordinates);
     ``F`` is corrected by ``(1 - h) / (1 + h)``.  ``(F, p)``, or None with fewer than 3 other
     stations or a coordinate the others never correct."""
-    from scipy.stats import f as fdist
 
     m = len(others)
     if m < 3:
