@@ -62,3 +62,15 @@ def test_the_distributions_live_only_in_stats():
             if isinstance(node, ast.Import) and any(a.name.startswith("scipy.stats") for a in node.names):
                 offenders.append(f"{path.relative_to(src)}: import scipy.stats")
     assert not offenders, offenders
+
+
+@pytest.mark.parametrize("dfd", [1e9, 5.3e18, np.inf])
+def test_huge_degrees_of_freedom_are_the_limit_distributions(dfd):
+    """An exact fit's Satterthwaite degrees of freedom reach 1e18, where scipy.special's F and t
+    lose all accuracy (NaN on scipy 1.14): the limits, chi-square / n and the normal, instead."""
+    q = np.array([0.025, 0.5, 0.95])
+    for dfn in (1.0, 3.0, 6.0):
+        np.testing.assert_allclose(stats.f.ppf(q, dfn, dfd), ss.chi2.ppf(q, dfn) / dfn, rtol=1e-7)
+        np.testing.assert_allclose(stats.f.sf(np.array([0.5, 2.0]), dfn, dfd), ss.chi2.sf(np.array([0.5, 2.0]) * dfn, dfn), rtol=1e-7)
+    np.testing.assert_allclose(stats.t.ppf(q, dfd), ss.norm.ppf(q), rtol=1e-7)
+    assert np.isfinite(stats.two_sided_z(0.95, dfd))

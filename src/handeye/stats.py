@@ -17,6 +17,12 @@ import numpy as np
 
 __all__ = ["chi2", "f", "t", "norm", "two_sided_z"]
 
+#: Beyond this many denominator degrees of freedom F(n, d) is chi-square(n) / n and Student's t is
+#: the normal, to 1e-8 relative: scipy.special's F and t quantiles lose all accuracy (and return
+#: NaN on scipy 1.14) at degrees of freedom like 1e18, which an exact fit's Satterthwaite
+#: degrees of freedom reach.
+DF_INFINITE = 1e8
+
 
 def _on_open_support(x, ok, below, above, fn):
     """scipy.stats' ``sf`` / ``cdf`` logic on ``(0, inf)``: ``below`` at ``x <= 0``, ``above`` at
@@ -86,14 +92,20 @@ class _F:
         from scipy.special import fdtrc
 
         x, dfn, dfd = np.asarray(x, float), np.asarray(dfn, float), np.asarray(dfd, float)
-        return _on_open_support(x, (dfn > 0) & (dfd > 0), 1.0, 0.0, lambda v: fdtrc(dfn, dfd, v))
+        out = _on_open_support(x, (dfn > 0) & (dfd > 0), 1.0, 0.0,
+                               lambda v: fdtrc(dfn, np.minimum(dfd, DF_INFINITE), v))
+        big = dfd > DF_INFINITE
+        return np.where(big, _Chi2.sf(x * dfn, dfn), out)[()] if np.any(big) else out
 
     @staticmethod
     def ppf(q, dfn, dfd):
         from scipy.special import fdtri
 
         dfn, dfd = np.asarray(dfn, float), np.asarray(dfd, float)
-        return _quantile(q, (dfn > 0) & (dfd > 0), 0.0, np.inf, lambda v: fdtri(dfn, dfd, v))
+        out = _quantile(q, (dfn > 0) & (dfd > 0), 0.0, np.inf,
+                        lambda v: fdtri(dfn, np.minimum(dfd, DF_INFINITE), v))
+        big = dfd > DF_INFINITE
+        return np.where(big, _Chi2.ppf(q, dfn) / np.where(dfn > 0, dfn, 1.0), out)[()] if np.any(big) else out
 
     @staticmethod
     def isf(q, dfn, dfd):
@@ -108,7 +120,9 @@ class _T:
         from scipy.special import stdtrit
 
         df = np.asarray(df, float)
-        return _quantile(q, df > 0, -np.inf, np.inf, lambda v: stdtrit(df, v))
+        out = _quantile(q, df > 0, -np.inf, np.inf, lambda v: stdtrit(np.minimum(df, DF_INFINITE), v))
+        big = df > DF_INFINITE
+        return np.where(big, _Norm.ppf(q), out)[()] if np.any(big) else out
 
 
 class _Norm:
