@@ -212,8 +212,21 @@ def _record_conversions(monkeypatch) -> collections.Counter:
 
     orig_q = se3.quat_from_matrix
     monkeypatch.setattr(se3, "quat_from_matrix", lambda R, *a, **k: (record(R), orig_q(R, *a, **k))[1])
-    orig_fm = Rotation.from_matrix
-    monkeypatch.setattr(Rotation, "from_matrix", staticmethod(lambda R, *a, **k: (record(R), orig_fm(R, *a, **k))[1]))
+    class Counting:
+        """scipy's Rotation as se3 sees it, counting from_matrix (scipy before 1.15 has an
+        immutable Rotation type: its attribute cannot be patched, the name se3 uses can; no other
+        module calls scipy's rotations, tests/test_architecture.py)."""
+
+        def __getattr__(self, name):
+            return getattr(Rotation, name)
+
+        @staticmethod
+        def from_matrix(R, *a, **k):
+            record(R)
+            return Rotation.from_matrix(R, *a, **k)
+
+    for module in (se3, se3.rotations):
+        monkeypatch.setattr(module, "Rotation", Counting())
     return seen
 
 

@@ -218,12 +218,16 @@ def test_distributions_equal_scipy_stats():
 
 
 def _compare_with_stats(stats, x, q, dfs):
+    from handeye.stats import DF_INFINITE
+
     for df in dfs:
         for name in ("sf", "cdf", "pdf"):
             np.testing.assert_array_equal(getattr(V.chi2, name)(x, df), getattr(stats.chi2, name)(x, df))
             assert np.array_equal(getattr(V.chi2, name)(x[5], df), getattr(stats.chi2, name)(x[5], df), equal_nan=True)
         np.testing.assert_array_equal(V.chi2.isf(q, df), stats.chi2.isf(q, df))
         for dfd in dfs:
+            if dfd > DF_INFINITE:       # the limit chi2(df) / df there (scipy before 1.15: NaN)
+                continue
             np.testing.assert_array_equal(V.fdist.sf(x, df, dfd), stats.f.sf(x, df, dfd))
 
 

@@ -30,6 +30,23 @@ _COMPONENT_NAMES = {kind: [name for name, _, _ in comps] for kind, comps in _noi
 MODEL_DESCRIPTIONS = _noise.DESCRIPTIONS
 
 
+
+def nnls(A, b):
+    """``min |A x - b|, x >= 0`` (Lawson & Hanson), as :func:`scipy.optimize.nnls`, for the variance
+    updates.  scipy before 1.15 stops after ``3 n`` iterations (raising RuntimeError on a few
+    components with near ties, seen on rendered images at scipy 1.14): the iteration limit is
+    raised, and if it is still reached the bounded least squares of
+    :func:`scipy.optimize.lsq_linear` answers instead."""
+    from scipy.optimize import lsq_linear
+    from scipy.optimize import nnls as _scipy_nnls
+
+    A, b = np.asarray(A, float), np.asarray(b, float)
+    try:
+        return _scipy_nnls(A, b, maxiter=100 * max(A.shape[1], 1))
+    except RuntimeError:
+        res = lsq_linear(A, b, bounds=(0.0, np.inf), method="bvls")
+        return res.x, float(np.linalg.norm(A @ res.x - b))
+
 def _component_matrices(kind: str, Jg: np.ndarray, Js: np.ndarray) -> np.ndarray:
     """``M_ik`` ``(K, N, 6, 6)``: residual covariance per unit variance of component k."""
     out = []
@@ -123,7 +140,6 @@ def _scoring_solve(F, g, floor, theta=None, held=None):
     and the others solve ``F_ff theta'_f = g_f - F_fh theta_h``; components whose rows of ``F``
     are not usable (:func:`_free_components`) are held too (at ``theta``, or at the floor when no
     ``theta`` is given)."""
-    from scipy.optimize import nnls
 
     K = len(g)
     floor = np.broadcast_to(np.asarray(floor, float), (K,))
@@ -363,7 +379,6 @@ def _newton_solve(F, AI, score, theta, floor, held=None):
 
     Components ``held``, and those whose rows of ``F`` or ``AI`` are not usable
     (:func:`_free_components`), keep their values: the step is solved over the others."""
-    from scipy.optimize import nnls
 
     theta = np.asarray(theta, float)
     floor = np.broadcast_to(np.asarray(floor, float), theta.shape)

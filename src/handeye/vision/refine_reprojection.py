@@ -70,6 +70,7 @@ import numpy as np
 
 from .. import se3
 from ..refinement import ascent
+from ..refinement.variance import nnls
 from ..stats import f as fdist
 from ..errors import HandEyeError
 from ..motions import robot_poses
@@ -814,7 +815,6 @@ def _helmert(Npix, prior, Ninv, robot_cols, counts, quad, estimated) -> np.ndarr
     factors ``f`` of the pixel, robot-rotation and robot-translation groups from
     ``sum_l [delta_kl (n_k - 2 tr(N^-1 N_k)) + tr(N^-1 N_k N^-1 N_l)] f_l = v_k^T P_k v_k``,
     solved with ``f >= 0`` (a component may be zero); factors of given components stay 1."""
-    from scipy.optimize import nnls
 
     H = _helmert_matrix(Npix, prior, Ninv, robot_cols, counts)
     K = len(H)
@@ -832,7 +832,7 @@ def _helmert(Npix, prior, Ninv, robot_cols, counts, quad, estimated) -> np.ndarr
                                "component collapsed to zero); give the pixel noise and the robot error, or "
                                "record more images")
         d = np.sqrt(np.clip(np.diag(A), 1e-300, None))
-        f[est] = nnls(A / d[None, :], rhs)[0] / d
+        f[est] = nnls(A / d[None, :], rhs)[0] / d          # refinement.variance's, robust to scipy's limit
     return f
 
 
