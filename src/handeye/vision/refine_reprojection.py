@@ -84,6 +84,9 @@ ALPHA = 1e-3
 IMAGE_RMS_RATIO, IMAGE_RMS_FLOOR_PX = 2.0, 0.3
 #: Smallest robot variance relative to its start: below it the component counts as zero.
 ROBOT_FLOOR = 1e-12
+#: An update of the noise components that raises the REML log-likelihood by less than this (a
+#: likelihood ratio of 1 + 1e-6) ends the noise iteration: no ascent that matters is left.
+LOGLIK_FLAT = 1e-6
 ROBOT_MODELS = ("estimate", "exact")
 
 
@@ -609,7 +612,14 @@ def refine_reprojection(
             new = u.theta
             X, Z, intr, D, r, J, depth, converged, it, lam = u.evaluation
             iters += it
-            loglik = u.loglik
+            gain, loglik = u.loglik - loglik, u.loglik
+            if gain < LOGLIK_FLAT:
+                # the likelihood is flat to within the inner fit's rounding: steps accepted within
+                # rounding could cycle (a component swinging by 5e-4 with the log-likelihood
+                # changing by +-2e-7, seen at numpy 2.0 / scipy 1.14), a stationary point
+                sp2, sr2, st2 = (float(v) for v in new)
+                noise_converged = True
+                break
             # a component shrinking to zero converges only linearly; it has stopped mattering
             # once its share of the variance of X is negligible
             change = max(abs(nw / ow - 1) if sh > 1e-3 or k == 0 else 0.0
