@@ -27,14 +27,9 @@ from handeye import simulate
 from handeye.cli import main
 from handeye.errors import HandEyeWarning, OptionError
 
+from test_cli_validation import write_csv  # noqa: E402  (the one CSV writer of the CLI tests)
+
 SR, ST = np.radians(0.05), 0.0003
-
-
-def write_csv(path, T):
-    q = Rotation.from_matrix(T[:, :3, :3]).as_quat()
-    rows = ["x,y,z,qx,qy,qz,qw"] + [",".join(f"{v:.12g}" for v in np.r_[t, qq]) for t, qq in zip(T[:, :3, 3], q)]
-    path.write_text("\n".join(rows) + "\n")
-    return path
 
 
 def run(capsys, *argv):

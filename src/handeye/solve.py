@@ -21,7 +21,9 @@ from .errors import (
     NearDegenerateWarning,
     SolverError,
 )
+from .solvers._rotation import align_quaternions
 from .solvers.translation import solve_translation, translation_residuals
+from .solvers.zhuang_roth import rotation_from_quaternions
 
 DEFAULT_METHOD = "zhuang_roth"
 #: Motions whose angle is within this of pi (radians) count as half-turns for the ambiguity check.
@@ -120,9 +122,6 @@ def _resolve_half_turns(m: motions.Motions, X: np.ndarray, *, strict: bool):
     ``(T, 4, 4)``.  Returns X (a copy where a candidate was swapped) and, per problem, ``None``
     (no half-turn ambiguity possible), ``"kept"``, ``"flipped"`` or ``"ambiguous"``.
     """
-    from .solvers._rotation import align_quaternions
-    from .solvers.zhuang_roth import rotation_from_quaternions
-
     single = X.ndim == 2
     status = [None] * (1 if single else len(X))
     if m.all_pairs and m.n_stations is not None:

@@ -104,7 +104,8 @@ def rpy_from_matrix(R) -> np.ndarray:
     """Roll, pitch, yaw (rad), ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (fixed axes: ROS REP 103, URDF), of
     ``(..., 3, 3)``; at gimbal lock (scipy warns, silenced) the angles still reproduce R."""
     R = np.asarray(R, dtype=float)
-    with warnings.catch_warnings(action="ignore"):
+    with warnings.catch_warnings():          # (catch_warnings(action=) is Python 3.11+)
+        warnings.simplefilter("ignore")
         return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_euler("xyz").reshape(R.shape[:-2] + (3,))
 
 
