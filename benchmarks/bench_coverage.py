@@ -10,6 +10,8 @@ reports:
 * ``bound``: the reported 95 % bounds on the rotation error (deg) and the translation error (mm);
 * ``ellipsoid``: the 95 % chi-square(3) ellipsoid of the reported 6x6 covariance, per block
   (how well the covariance's shape and size match the real errors);
+* ``flagged``: results whose scale check failed or that were called implausible (a target printed
+  1 % and 2 % too large is a third case, at 6, 8 and 10 stations);
 * refused: calibrations that ended in a typed HandEyeError (each is named in the output).
 
 The goal of issue 23 is 0.93-0.97.  With 200 trials the standard error of a coverage near 0.95
@@ -54,7 +56,9 @@ def one(seed: int, n: int, noise: dict):
     cov = np.asarray(cal.covariance, float)
     m_r = float(dth @ np.linalg.solve(cov[:3, :3], dth))
     m_t = float(dt @ np.linalg.solve(cov[3:, 3:], dt))
-    return {"err_deg": float(np.degrees(np.linalg.norm(dth))), "err_mm": float(1000 * np.linalg.norm(dt)),
+    diag = cal.to_dict()["diagnostics"]
+    flagged = bool(diag.get("implausible")) or not (diag.get("scale_check") or {}).get("consistent", True)
+    return {"flagged": flagged, "err_deg": float(np.degrees(np.linalg.norm(dth))), "err_mm": float(1000 * np.linalg.norm(dt)),
             "bound_deg": float(unc["bound_rotation_deg"]), "bound_mm": float(unc["bound_translation_mm"]),
             "m_r": m_r, "m_t": m_t, "robot_err_mm": float(np.median(rec.robot_error_mm))}
 
@@ -70,11 +74,13 @@ def run(trials: int, seed: int, stations, noise: dict):
         cov_t = np.mean([o["err_mm"] <= o["bound_mm"] for o in ok])
         ell_r = np.mean([o["m_r"] <= CHI2_3_95 for o in ok])
         ell_t = np.mean([o["m_t"] <= CHI2_3_95 for o in ok])
-        rows.append([n, len(ok), len(out) - len(ok), float(cov_r), float(cov_t), float(ell_r), float(ell_t),
+        flag = float(np.mean([o["flagged"] for o in ok]))
+        rows.append([n, len(ok), len(out) - len(ok), flag, float(cov_r), float(cov_t), float(ell_r), float(ell_t),
                      float(np.median([o["err_deg"] for o in ok])), float(np.median([o["bound_deg"] for o in ok])),
                      float(np.median([o["err_mm"] for o in ok])), float(np.median([o["bound_mm"] for o in ok]))])
         print(f"{n:3d} stations: bound coverage {cov_r:.3f} / {cov_t:.3f}, ellipsoid {ell_r:.3f} / {ell_t:.3f} "
-              f"({len(ok)} results, {len(out) - len(ok)} refused; {time.process_time() - t0:.0f} CPU s)", flush=True)
+              f"({len(ok)} results, {len(out) - len(ok)} refused, {flag:.2f} flagged; "
+              f"{time.process_time() - t0:.0f} CPU s)", flush=True)
     return rows, refusals
 
 
@@ -96,9 +102,16 @@ def main(argv=None):
     white = dict(noise, joint_offset_deg=0.0, link_mm=0.0, robot_rot_deg=0.026, robot_trans_mm=0.39)
     print("control: exact arm, white robot noise 0.026 deg / 0.39 mm per axis + the same camera noise")
     rows_w, refusals_w = run(trials, args.seed, stations, white)
+    # a target printed 1 % and 2 % too large (the camera's translations scaled): is it flagged
+    # (the scale check, an implausible result), and do the bounds still hold the truth?
+    scaled = []
+    for scale in (1.01, 1.02):
+        print(f"board printed {100 * (scale - 1):.0f} % too large (arm error as in the first case)")
+        rows_s, _ = run(max(trials // 2, 10), args.seed, stations[:3], dict(noise, board_scale=scale))
+        scaled += [[f"{100 * (scale - 1):.0f} %"] + r for r in rows_s]
     if args.quick:
         return
-    header = ["stations", "results", "refused", "bound cov. rot", "bound cov. trans", "ellipsoid cov. rot",
+    header = ["stations", "results", "refused", "flagged", "bound cov. rot", "bound cov. trans", "ellipsoid cov. rot",
               "ellipsoid cov. trans", "median err deg", "median bound deg", "median err mm", "median bound mm"]
     md = [
         "## Coverage of the 95 % error bars (independent simulator)",
@@ -122,6 +135,12 @@ def main(argv=None):
         "Where the first table falls short of the control, the cause is the arm error's dependence on the pose "
         "(its error is correlated between stations, so it does not average out as white noise does, while the "
         "bounds shrink with the stations): the kinematic-error issue (25) models it.",
+        "",
+        f"A board printed too large (the camera's translations scaled; arm error as in the first table; "
+        f"{max(trials // 2, 10)} recordings each): `flagged` is the fraction with the scale check failing or the "
+        "result called implausible; the coverage is that of the results, flagged or not.",
+        "",
+        table(["board"] + header, scaled),
     ]
     for label, refused in (("", refusals), (" (control)", refusals_w)):
         if refused:

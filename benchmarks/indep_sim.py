@@ -31,7 +31,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 # ------------------------------------------------------------------------------ rotations
 
@@ -60,27 +59,19 @@ def expm_so3(v):
 def logm_so3(R):
     """Rotation vector of ``R`` (``(..., 3, 3) -> (..., 3)``), accurate near 0 and pi."""
     R = np.asarray(R, float)
-    c = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
+    Rf = R.reshape(-1, 3, 3)
+    c = np.clip((np.trace(Rf, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
     th = np.arccos(c)
-    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    w = np.stack([Rf[:, 2, 1] - Rf[:, 1, 2], Rf[:, 0, 2] - Rf[:, 2, 0], Rf[:, 1, 0] - Rf[:, 0, 1]], -1)
     s = np.sin(th)
-    out = np.where((s > 1e-6)[..., None], w * (th / (2.0 * np.where(s > 1e-6, s, 1.0)))[..., None], 0.5 * w)
-    near_pi = th > np.pi - 1e-3
-    if np.any(near_pi):
-        B = (R + np.swapaxes(R, -1, -2)) / 2.0 - c[..., None, None] * np.eye(3)
-        for idx in zip(*np.nonzero(np.atleast_1d(near_pi))):
-            Bi = B[idx] if B.ndim > 2 else B
-            k = Bi[np.argmax(np.diag(Bi))]
-            k = k / np.linalg.norm(k)
-            wi = w[idx] if w.ndim > 1 else w
-            if k @ wi < 0:
-                k = -k
-            val = k * th[idx] if np.ndim(th) else k * th
-            if out.ndim > 1:
-                out[idx] = val
-            else:
-                out = val
-    return out
+    out = np.where((s > 1e-6)[:, None], w * (th / (2.0 * np.where(s > 1e-6, s, 1.0)))[:, None], 0.5 * w)
+    # near pi the skew part vanishes: the axis from the symmetric part, its sign from the skew part
+    for i in np.flatnonzero(th > np.pi - 1e-3):
+        B = (Rf[i] + Rf[i].T) / 2.0 - c[i] * np.eye(3)
+        k = B[np.argmax(np.diag(B))]
+        k = k / np.linalg.norm(k)
+        out[i] = (-k if k @ w[i] < 0 else k) * th[i]
+    return out.reshape(R.shape[:-2] + (3,))
 
 
 def transform(R, t):
